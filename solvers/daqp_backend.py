@@ -32,14 +32,24 @@ class DaqpBackend(ReusedModelBackend):
         super().__init__("daqp_native", row_block)
         self.primal_tol = primal_tol
         self._model: daqp.Model | None = None
+        self._upper = self._lower = np.empty(0)
 
     def _stack(self, problem: Problem, C: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """DAQP's rows: simple bounds first, then ``C x <= u``, then ``A x = b``."""
-        lb, ub = box_bounds(problem, C.shape[1])
+        """DAQP's rows: simple bounds first, then ``C x <= u``, then ``A x = b``.
+
+        The bound vectors are kept between calls (refilled in place while the sizes hold).
+        """
+        n, n_in = C.shape[1], C.shape[0]
+        lb, ub = box_bounds(problem, n)
         A = C if problem.A is None else np.vstack([C, problem.A])
-        eq = () if problem.A is None else (problem.b,)
-        upper = np.concatenate([ub, u, *eq])
-        lower = np.concatenate([lb, np.full(u.shape[0], -_INFINITY), *eq])
+        total = n + n_in + (0 if problem.A is None else problem.A.shape[0])
+        if self._upper.shape[0] != total:
+            self._upper, self._lower = np.empty(total), np.empty(total)
+        upper, lower = self._upper, self._lower
+        upper[:n], lower[:n] = ub, lb
+        upper[n : n + n_in], lower[n : n + n_in] = u, -_INFINITY
+        if problem.A is not None:
+            upper[n + n_in :] = lower[n + n_in :] = problem.b
         return A, upper, lower
 
     def _setup(self, problem: Problem, C: np.ndarray, u: np.ndarray, dims: tuple[int, int, int]) -> None:

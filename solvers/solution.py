@@ -34,15 +34,19 @@ class Solution:
 
 def primal_residual(problem: Problem, x: np.ndarray) -> float:
     """Largest constraint violation of ``x`` for ``problem`` (0 when feasible)."""
+    # ndarray methods rather than np.max: this runs on every control step, and the function
+    # wrappers cost more than the reductions on these few-element arrays.
     worst = 0.0
-    if problem.G is not None and problem.G.shape[0]:
-        worst = max(worst, float(np.max(problem.G @ x - problem.h)))
+    G = problem.G
+    if G is not None and G.shape[0]:
+        worst = max(worst, float((G @ x - problem.h).max()))
     if problem.lb is not None:
-        worst = max(worst, float(np.max(problem.lb - x)))
+        worst = max(worst, float((problem.lb - x).max()))
     if problem.ub is not None:
-        worst = max(worst, float(np.max(x - problem.ub)))
-    if problem.A is not None and problem.A.shape[0]:
-        worst = max(worst, float(np.max(np.abs(problem.A @ x - problem.b))))
+        worst = max(worst, float((x - problem.ub).max()))
+    A = problem.A
+    if A is not None and A.shape[0]:
+        worst = max(worst, float(np.abs(A @ x - problem.b).max()))
     return worst
 
 

@@ -52,6 +52,13 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
+def _packed_row(a: np.ndarray, b: np.ndarray, radius: float, endpoint_velocities: np.ndarray) -> np.ndarray:
+    """A primitive's row (1, 13) of an :class:`ObstacleSet`: ``a`` (3), ``b`` (3), the radius,
+    the velocities of ``a`` (3) and ``b`` (3). Built once at construction, so that
+    :func:`pack_obstacles` is a single concatenation per control step."""
+    return _frozen(np.concatenate((a, b, (radius,), endpoint_velocities.reshape(6)))[None])
+
+
 def _radius(name: str, value, upper: float) -> float:
     r = as_positive(name, value, allow_zero=True)
     if r > upper:
@@ -93,6 +100,7 @@ class Sphere:
         if self.velocity is not None:
             vel = _speed_checked("velocity", as_point("velocity", self.velocity).copy())
             object.__setattr__(self, "velocity", _frozen(vel))
+        object.__setattr__(self, "_packed", _packed_row(self.center, self.center, self.radius, self.endpoint_velocities))
 
     @property
     def endpoint_velocities(self) -> np.ndarray:
@@ -126,6 +134,7 @@ class Capsule:
             if vel.shape not in ((3,), (2, 3)):
                 raise InputError(f"velocity: expected shape (3,) or (2, 3), got {vel.shape}")
             object.__setattr__(self, "velocity", _frozen(_speed_checked("velocity", vel.copy())))
+        object.__setattr__(self, "_packed", _packed_row(self.a, self.b, self.radius, self.endpoint_velocities))
 
     @property
     def endpoint_velocities(self) -> np.ndarray:
@@ -231,6 +240,7 @@ class HumanArm:
             except InputError as exc:  # name the joint velocities, not the capsule's argument
                 raise InputError(f"velocities of {ARM_JOINTS[i]}/{ARM_JOINTS[i + 1]}: {exc}") from None
         object.__setattr__(self, "capsules", tuple(capsules))
+        object.__setattr__(self, "_packed", _frozen(np.concatenate([c._packed for c in capsules])))
 
     def __iter__(self) -> Iterator[Capsule]:
         return iter(self.capsules)
@@ -319,12 +329,6 @@ class ObstacleSet:
         return self.velocity_a + t * (self.velocity_b - self.velocity_a)
 
 
-def _rows(item: Sphere | Capsule) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
-    if isinstance(item, Sphere):
-        return item.center, item.center, item.radius, item.endpoint_velocities
-    return item.a, item.b, item.radius, item.endpoint_velocities
-
-
 def pack_obstacles(obstacles: Iterable[Obstacle] | ObstacleSet) -> ObstacleSet:
     """Flatten a sequence of :class:`Sphere`, :class:`Capsule` and :class:`HumanArm` into arrays.
 
@@ -338,28 +342,19 @@ def pack_obstacles(obstacles: Iterable[Obstacle] | ObstacleSet) -> ObstacleSet:
             f"obstacles: expected a sequence of Sphere, Capsule or HumanArm, got {type(obstacles).__name__}"
             " (wrap a single obstacle in a list; pass [] for none)"
         )
-    a, b, radius, vel, source = [], [], [], [], []
+    blocks, source = [], []
     for i, item in enumerate(obstacles):
-        if isinstance(item, HumanArm):
-            parts: Sequence[Sphere | Capsule] = item.capsules
-        elif isinstance(item, (Sphere, Capsule)):
-            parts = (item,)
-        else:
+        if not isinstance(item, (Sphere, Capsule, HumanArm)):
             raise InputError(
                 f"obstacles[{i}]: expected a Sphere, Capsule or HumanArm, got {type(item).__name__}"
             )
-        for part in parts:
-            pa, pb, r, v = _rows(part)
-            a.append(pa)
-            b.append(pb)
-            radius.append(r)
-            vel.append(v)
-            source.append(i)
-    m = len(radius)
-    if m == 0:
+        block = item._packed
+        blocks.append(block)
+        source += [i] * block.shape[0]
+    if not blocks:
         empty = np.zeros((0, 3))
         return ObstacleSet(empty, empty, np.zeros(0), empty, empty, np.zeros(0, dtype=np.intp))
-    v = np.stack(vel)
+    packed = np.concatenate(blocks)
     return ObstacleSet._from_validated(
-        np.stack(a), np.stack(b), np.array(radius), v[:, 0], v[:, 1], np.array(source, dtype=np.intp)
+        packed[:, 0:3], packed[:, 3:6], packed[:, 6], packed[:, 7:10], packed[:, 10:13], np.array(source, dtype=np.intp)
     )

@@ -258,6 +258,10 @@ class Planner:
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
         self._monitor = OscillationMonitor(self.config)
         self._distances = None  # capsule_distances workspace
+        # The step's QP and the look-ahead's predicted ones live in separate workspaces, so
+        # that last_problem stays the step's own after a look-ahead.
+        self._qp_workspace = qp.Workspace(nv)
+        self._lookahead_workspace = qp.Workspace(nv)
         #: How often each fault of :attr:`StepInfo.faults` occurred since the planner was built.
         self.fault_counts: collections.Counter[str] = collections.Counter()
         # The virtual target steers the end effector (O1 of Figure 5), so oscillation is watched
@@ -331,7 +335,7 @@ class Planner:
             if ssm_scale == 0.0:
                 mode = "ssm_stop"
 
-        result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal)
+        result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace)
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         if stale:  # where the person is now is unknown: stop along the path, within the limits
             dq = qp.brake(state.dq_prev, self.ddq_max, dt)
@@ -451,11 +455,14 @@ class Planner:
             all_points=distances.point_link,
         )
 
-    def _resolve(self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: _Pairs, pair_distance, goal) -> _Resolved:
+    def _resolve(
+        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: _Pairs, pair_distance, goal, workspace: qp.Workspace
+    ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
         ``pair_distance`` is the pairs' distance now, or as the look-ahead predicts it; the
-        Jacobians, normals and obstacle velocities are the step's own.
+        Jacobians, normals and obstacle velocities are the step's own. The QP is composed in
+        ``workspace``.
         """
         config = self.config
         full = np.full(pairs.index.shape, np.inf)
@@ -481,7 +488,7 @@ class Planner:
             pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near]
         )
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
-        problem = qp.compose(terms, bounds, rows)
+        problem = qp.compose(terms, bounds, rows, workspace)
         self.last_problem = problem
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, brake_dq)
         relaxed_joints = tuple(int(i) for i in np.flatnonzero(relaxed))
@@ -528,7 +535,9 @@ class Planner:
             d_pred = d_pred + (rate_rows @ dq_pred - approach) * dt
             goal_distance = float(np.linalg.norm(goal.position - p))
             v_att = self._position_attraction(p, goal.position, state.d0)
-            result = self._resolve(q_pred, dq_pred, dt, J_ee, v_att, omega_att, pairs, d_pred, goal)
+            result = self._resolve(
+                q_pred, dq_pred, dt, J_ee, v_att, omega_att, pairs, d_pred, goal, self._lookahead_workspace
+            )
             nearest.append(float(d_pred[ee_pairs].min(initial=math.inf)))
             dq_pred = result.dq
             if goal_distance <= config.goal_tolerance:

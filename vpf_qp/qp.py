@@ -48,12 +48,35 @@ class Resolution:
     slack: float = 0.0
 
 
-def compose(terms: Sequence[CostTerm], bounds: Bounds, rows: Inequalities | None) -> qpsolvers.Problem:
-    """One :class:`qpsolvers.Problem` from cost terms, box bounds and inequality rows."""
-    nv = bounds.lower.size
-    P = np.eye(nv) * _REGULARISATION
-    c = np.zeros(nv)
-    diagonal = P.reshape(-1)[:: nv + 1]  # a view of P's diagonal
+class Workspace:
+    """The reused arrays of one QP shape: ``P`` (nv, nv), ``c`` (nv,) and the
+    :class:`qpsolvers.Problem` that :func:`compose` rebinds to them each step.
+
+    A planner keeps one per use (the step's own QP, the look-ahead's predictions), so the hot
+    path allocates no matrices and builds no new problem object; the problem of the last call
+    stays readable until the next one.
+    """
+
+    def __init__(self, nv: int) -> None:
+        self.P = np.empty((nv, nv))
+        self.c = np.empty(nv)
+        self._diagonal = self.P.reshape(-1)[:: nv + 1]  # a view of P's diagonal
+        self.problem = qpsolvers.Problem(self.P, self.c)
+
+
+def compose(
+    terms: Sequence[CostTerm], bounds: Bounds, rows: Inequalities | None, workspace: Workspace | None = None
+) -> qpsolvers.Problem:
+    """One :class:`qpsolvers.Problem` from cost terms, box bounds and inequality rows.
+
+    With a ``workspace`` the problem is its own, refilled in place (valid until the next call
+    on the same workspace); without one a fresh problem is returned.
+    """
+    ws = workspace if workspace is not None else Workspace(bounds.lower.size)
+    P, c, diagonal = ws.P, ws.c, ws._diagonal
+    P.fill(0.0)
+    c.fill(0.0)
+    diagonal += _REGULARISATION
     for term in terms:
         if term.A is None:  # identity rows: W on the diagonal, W b in the linear term
             diagonal += term.weight
@@ -62,8 +85,11 @@ def compose(terms: Sequence[CostTerm], bounds: Bounds, rows: Inequalities | None
         weighted = term.A.T * term.weight  # (nv, r): A^T W
         P += weighted @ term.A
         c -= weighted @ term.b
-    G, h = (rows.G, rows.h) if rows is not None and rows.h.size else (None, None)
-    return qpsolvers.Problem(P, c, G, h, lb=bounds.lower, ub=bounds.upper)
+    problem = ws.problem
+    has_rows = rows is not None and rows.h.size
+    problem.G, problem.h = (rows.G, rows.h) if has_rows else (None, None)
+    problem.lb, problem.ub = bounds.lower, bounds.upper
+    return problem
 
 
 def violation(problem: qpsolvers.Problem, x: np.ndarray | None) -> float:
@@ -117,33 +143,35 @@ def solve_checked(backend, problem: qpsolvers.Problem, slack_weight: float, brak
     residual = solution.primal_residual if solution.found else np.inf
     solve_time = solution.solve_time
     if solution.found and residual <= FEASIBILITY_TOLERANCE:
-        # Within tolerance, but the bounds are the joint limits: hold them exactly (a clip moves
-        # the answer by at most the tolerance, which the rows' own tolerance absorbs).
-        dq = np.clip(solution.x, problem.lb, problem.ub)
-        return Resolution(dq, solution.status, None, violation(problem, dq), solve_time, _active_rows(problem, dq))
+        return _checked(problem, solution.x, solution.status, None, solve_time)
     status = solution.status
     if problem.G is not None:
         relaxed = with_distance_slack(problem, slack_weight)
         solution = backend.solve(relaxed, initvals=None)
         solve_time += solution.solve_time
         relaxed_residual = violation(relaxed, solution.x)
+        status = f"{status}; relaxed: {solution.status}"
         if solution.found and relaxed_residual <= FEASIBILITY_TOLERANCE:
             nv = problem.q.size
-            dq = np.clip(solution.x[:nv], problem.lb, problem.ub)
-            return Resolution(
-                dq,
-                f"{status}; relaxed: {solution.status}",
-                "distance_slack",
-                violation(problem, dq),
-                solve_time,
-                _active_rows(problem, dq),
-                float(np.max(solution.x[nv:], initial=0.0)),
-            )
-        status = f"{status}; relaxed: {solution.status}"
+            slack = float(solution.x[nv:].max(initial=0.0))
+            return _checked(problem, solution.x[:nv], status, "distance_slack", solve_time, slack)
     return Resolution(brake_dq, status, "brake", violation(problem, brake_dq), solve_time)
 
 
-def _active_rows(problem: qpsolvers.Problem, x: np.ndarray) -> tuple[int, ...]:
-    if problem.G is None:
-        return ()
-    return tuple(int(i) for i in np.flatnonzero(problem.G @ x - problem.h > -FEASIBILITY_TOLERANCE))
+def _checked(
+    problem: qpsolvers.Problem, x: np.ndarray, status: str, fallback: str | None, solve_time: float, slack: float = 0.0
+) -> Resolution:
+    """The resolution of an accepted answer ``x``: held exactly within the bounds, with its
+    residual against the hard problem and its active distance rows, from one product ``G dq``.
+
+    Within tolerance, but the bounds are the joint limits: the answer is clipped onto them (it
+    moves by at most the tolerance, which the rows' own tolerance absorbs).
+    """
+    dq = np.minimum(np.maximum(x, problem.lb), problem.ub)
+    residual = max(0.0, float((problem.lb - dq).max()), float((dq - problem.ub).max()))
+    active: tuple[int, ...] = ()
+    if problem.G is not None:
+        margin = problem.G @ dq - problem.h
+        residual = max(residual, float(margin.max()))
+        active = tuple((margin > -FEASIBILITY_TOLERANCE).nonzero()[0].tolist())
+    return Resolution(dq, status, fallback, residual, solve_time, active, slack)
