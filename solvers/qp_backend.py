@@ -27,8 +27,13 @@ class QpBackend(ABC):
     def __init__(self, name: str) -> None:
         self.name = name
 
-    def solve(self, problem: Problem, initvals: np.ndarray | None = None) -> Solution:
-        """Solve ``problem``, optionally warm-started from the primal guess ``initvals`` (n,)."""
+    def solve(self, problem: Problem, initvals: np.ndarray | None = None, *, residual: bool = True) -> Solution:
+        """Solve ``problem``, optionally warm-started from the primal guess ``initvals`` (n,).
+
+        ``residual=False`` leaves :attr:`Solution.primal_residual` at NaN, for a caller that
+        checks the answer itself (:func:`vpf_qp.qp.solve_checked` checks the command it will
+        send, after clipping it into the bounds).
+        """
         start = time.perf_counter()
         if has_nan_data(problem):
             return Solution(None, False, "non-finite problem data", time.perf_counter() - start, np.inf)
@@ -38,8 +43,10 @@ class QpBackend(ABC):
             return Solution(None, False, f"{type(exc).__name__}: {exc}", time.perf_counter() - start, np.inf)
         if found and (x is None or not np.isfinite(x).all()):
             found, status = False, "non-finite solution"
-        residual = primal_residual(problem, x) if found else np.inf
-        return Solution(x if found else None, found, status, time.perf_counter() - start, residual)
+        if not found:
+            return Solution(None, False, status, time.perf_counter() - start, np.inf)
+        worst = primal_residual(problem, x) if residual else np.nan
+        return Solution(x, True, status, time.perf_counter() - start, worst)
 
     def reset(self) -> None:
         """Forget any state kept between calls (stateless backends have none)."""

@@ -22,7 +22,8 @@ class Solution:
         solve_time: Wall time of the whole ``backend.solve`` call, in seconds, conversions
             included: this is what a control cycle pays.
         primal_residual: Largest violation of ``G x <= h``, ``lb <= x <= ub`` and
-            ``A x = b`` at ``x`` (units of the constraint rows; ``inf`` when not found).
+            ``A x = b`` at ``x`` (units of the constraint rows; ``inf`` when not found, NaN
+            when the caller asked not to measure it).
     """
 
     x: np.ndarray | None

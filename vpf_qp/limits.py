@@ -47,14 +47,21 @@ class JointPositionLimit:
         self.q_upper = np.asarray(q_upper, dtype=float)
         self.gain = float(gain)
         self.ddq_max = np.asarray(ddq_max, dtype=float)
+        self._two_a = 2.0 * self.ddq_max
+        self._dt = -1.0  # the period the cached a dt terms below hold for
+        self._a_dt = self._a_dt_squared = self.ddq_max
 
     def bounds(self, q: np.ndarray, dt: float) -> Bounds:
-        with np.errstate(invalid="ignore"):  # inf - q stays inf
-            gap_up = np.maximum(self.q_upper - q, 0.0)
-            gap_down = np.maximum(q - self.q_lower, 0.0)
-        a_dt = self.ddq_max * dt
-        upper = np.minimum(self.gain / dt * (self.q_upper - q), np.sqrt(a_dt * a_dt + 2.0 * self.ddq_max * gap_up) - a_dt)
-        lower = np.maximum(self.gain / dt * (self.q_lower - q), a_dt - np.sqrt(a_dt * a_dt + 2.0 * self.ddq_max * gap_down))
+        if dt != self._dt:  # the period rarely changes: keep its terms
+            self._dt, self._a_dt = dt, self.ddq_max * dt
+            self._a_dt_squared = self._a_dt * self._a_dt
+        a_dt, a_dt_squared, two_a, step_gain = self._a_dt, self._a_dt_squared, self._two_a, self.gain / dt
+        gap_up = self.q_upper - q  # inf for a continuous joint, and every bound below with it
+        gap_down = q - self.q_lower
+        braking_up = np.sqrt(two_a * np.maximum(gap_up, 0.0) + a_dt_squared) - a_dt
+        braking_down = np.sqrt(two_a * np.maximum(gap_down, 0.0) + a_dt_squared) - a_dt
+        upper = np.minimum(step_gain * gap_up, braking_up, out=braking_up)
+        lower = np.negative(np.minimum(step_gain * gap_down, braking_down, out=braking_down), out=braking_down)
         return Bounds(lower, upper)
 
 
@@ -63,9 +70,14 @@ class JointVelocityLimit:
 
     def __init__(self, dq_max: np.ndarray) -> None:
         self.dq_max = np.asarray(dq_max, dtype=float)
+        # Constant: built once, read-only so that no caller can change the limit through it.
+        lower, upper = -self.dq_max, self.dq_max.copy()
+        lower.setflags(write=False)
+        upper.setflags(write=False)
+        self._bounds = Bounds(lower, upper)
 
     def bounds(self) -> Bounds:
-        return Bounds(-self.dq_max, self.dq_max.copy())
+        return self._bounds
 
 
 class JointAccelerationLimit:
@@ -91,14 +103,13 @@ def intersect_by_priority(*bounds: Bounds) -> tuple[Bounds, np.ndarray]:
     Returns the bounds and an (nv,) bool mask of the joints where a lower-priority box was
     relaxed.
     """
-    lower = bounds[0].lower.copy()
-    upper = bounds[0].upper.copy()
+    lower, upper = bounds[0].lower, bounds[0].upper
     relaxed = np.zeros(lower.shape, dtype=bool)
     for box in bounds[1:]:
         new_lower = np.maximum(lower, box.lower)
         new_upper = np.minimum(upper, box.upper)
         empty = new_lower > new_upper
-        if np.any(empty):
+        if empty.any():
             # Nearest point of [lower, upper] to the box [box.lower, box.upper].
             target = np.where(box.upper < lower, lower, upper)
             new_lower = np.where(empty, target, new_lower)

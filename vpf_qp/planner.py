@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -405,7 +406,7 @@ class Planner:
         faults = []
         if resolution.fallback is not None:
             faults.append(resolution.fallback)
-        if np.any((q < robot.q_lower) | (q > robot.q_upper)):
+        if (q < robot.q_lower).any() or (q > robot.q_upper).any():
             faults.append("outside_joint_limits")
         if relaxed_joints:
             faults.append("joint_limits_relaxed")
@@ -438,18 +439,22 @@ class Planner:
     def _pairs(self, distances, obstacle_set) -> _Pairs:
         """The (link capsule, obstacle) pairs within reach of the fields or the dampers."""
         reach = max(self.config.d_influence, self.config.d_f)
-        links, obstacles = np.nonzero(distances.distance < reach)
+        # Flat (K M) pair numbers: one index array per gather instead of two.
+        M = distances.distance.shape[1]
+        flat = (distances.distance.reshape(-1) < reach).nonzero()[0]
+        links, obstacles = np.divmod(flat, M)
         index = np.full(distances.distance.shape, -1, dtype=np.intp)
-        index[links, obstacles] = np.arange(links.size)
-        t = distances.t_obstacle[links, obstacles][:, None]
-        v_obs = (1.0 - t) * obstacle_set.velocity_a[obstacles] + t * obstacle_set.velocity_b[obstacles]
+        index.reshape(-1)[flat] = np.arange(flat.size)
+        t = distances.t_obstacle.reshape(-1)[flat][:, None]
+        velocity_a = obstacle_set.velocity_a[obstacles]
+        v_obs = velocity_a + t * (obstacle_set.velocity_b[obstacles] - velocity_a)
         return _Pairs(
             links=links,
             obstacles=obstacles,
             index=index,
-            distance=distances.distance[links, obstacles],
-            normal=distances.normal[links, obstacles],
-            jacobian=self.robot.point_jacobians(links, distances.point_link[links, obstacles]),
+            distance=distances.distance.reshape(-1)[flat],
+            normal=distances.normal.reshape(-1, 3)[flat],
+            jacobian=self.robot.point_jacobians(links, distances.point_link.reshape(-1, 3)[flat]),
             v_obs=v_obs,
             all_normals=distances.normal,
             all_points=distances.point_link,
@@ -469,14 +474,14 @@ class Planner:
         full[pairs.links, pairs.obstacles] = pair_distance
         repulsion = fields.combine_repulsion(full, pairs.all_normals, pairs.all_points, config, self.field)
         rep_jacobians = pairs.jacobian[pairs.index[repulsion.capsule, repulsion.obstacle]]
-        brake_dq = qp.brake(dq_prev, self.ddq_max, dt)
+        braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt)
         if self.backend.kind == "pseudo_inverse":
             twist = np.concatenate((v_att, omega_att if omega_att is not None else np.zeros(3)))
             t0 = time.perf_counter()
             dq = self.backend.resolve(J_ee, twist, rep_jacobians, repulsion.velocity)
             resolution = qp.Resolution(dq, "ok", None, 0.0, time.perf_counter() - t0)
             if not np.all(np.isfinite(dq)):
-                resolution = qp.Resolution(brake_dq, "non-finite joint velocity", "brake", 0.0, resolution.solve_time)
+                resolution = qp.Resolution(braking(), "non-finite joint velocity", "brake", 0.0, resolution.solve_time)
             return _Resolved(resolution.dq, resolution, repulsion, (), 0)
         bounds, relaxed = intersect_by_priority(
             self.acceleration_limit.bounds(dq_prev, dt),
@@ -490,7 +495,7 @@ class Planner:
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         problem = qp.compose(terms, bounds, rows, workspace)
         self.last_problem = problem
-        resolution = qp.solve_checked(self.backend, problem, config.slack_weight, brake_dq)
+        resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(int(i) for i in np.flatnonzero(relaxed))
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size))
 

@@ -15,7 +15,7 @@ acceleration limits.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import qpsolvers
@@ -126,24 +126,26 @@ def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float) -> np.ndarray:
     the path it was following, within the stopping distance that
     :func:`vpf_qp.ssm.point_braking` bounds (IEC 60204-1 stop category 2: power kept).
     """
-    duration = float(np.max(np.abs(dq_prev) / ddq_max, initial=0.0))
+    duration = float((np.abs(dq_prev) / ddq_max).max(initial=0.0))
     if duration <= dt:
         return np.zeros_like(dq_prev)
     return dq_prev * (1.0 - dt / duration)
 
 
-def solve_checked(backend, problem: qpsolvers.Problem, slack_weight: float, brake_dq: np.ndarray) -> Resolution:
+def solve_checked(
+    backend, problem: qpsolvers.Problem, slack_weight: float, braking: Callable[[], np.ndarray]
+) -> Resolution:
     """Solve with ``backend``, check the answer, relax the distance rows, or brake.
 
-    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``brake_dq`` the command to use when
-    nothing checked is found (see :func:`brake`).
+    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``braking()`` gives the command to use
+    when nothing checked is found (see :func:`brake`), computed only then.
     """
-    solution = backend.solve(problem, initvals=None)
-    # Backends measure the residual with the same function as violation() on finite answers.
-    residual = solution.primal_residual if solution.found else np.inf
+    solution = backend.solve(problem, initvals=None, residual=False)
     solve_time = solution.solve_time
-    if solution.found and residual <= FEASIBILITY_TOLERANCE:
-        return _checked(problem, solution.x, solution.status, None, solve_time)
+    if solution.found:
+        resolution = _checked(problem, solution.x, solution.status, None, solve_time)
+        if resolution is not None:
+            return resolution
     status = solution.status
     if problem.G is not None:
         relaxed = with_distance_slack(problem, slack_weight)
@@ -154,24 +156,39 @@ def solve_checked(backend, problem: qpsolvers.Problem, slack_weight: float, brak
         if solution.found and relaxed_residual <= FEASIBILITY_TOLERANCE:
             nv = problem.q.size
             slack = float(solution.x[nv:].max(initial=0.0))
-            return _checked(problem, solution.x[:nv], status, "distance_slack", solve_time, slack)
+            resolution = _checked(problem, solution.x[:nv], status, "distance_slack", solve_time, slack, rows=False)
+            if resolution is not None:
+                return resolution
+    brake_dq = braking()
     return Resolution(brake_dq, status, "brake", violation(problem, brake_dq), solve_time)
 
 
 def _checked(
-    problem: qpsolvers.Problem, x: np.ndarray, status: str, fallback: str | None, solve_time: float, slack: float = 0.0
-) -> Resolution:
-    """The resolution of an accepted answer ``x``: held exactly within the bounds, with its
-    residual against the hard problem and its active distance rows, from one product ``G dq``.
+    problem: qpsolvers.Problem,
+    x: np.ndarray,
+    status: str,
+    fallback: str | None,
+    solve_time: float,
+    slack: float = 0.0,
+    rows: bool = True,
+) -> Resolution | None:
+    """The resolution of answer ``x`` held exactly within the bounds, or None when ``x`` is
+    not within :data:`FEASIBILITY_TOLERANCE` of them, or (``rows``) of the distance rows.
 
-    Within tolerance, but the bounds are the joint limits: the answer is clipped onto them (it
-    moves by at most the tolerance, which the rows' own tolerance absorbs).
+    The bounds are the joint limits: an answer within tolerance is clipped onto them (it moves
+    by at most the tolerance, which the rows' own tolerance absorbs). Its residual against the
+    hard problem and its active rows come from one product ``G dq``. ``rows=False`` accepts a
+    relaxed problem's answer whatever its distance rows (their excess is the reported slack).
     """
-    dq = np.minimum(np.maximum(x, problem.lb), problem.ub)
-    residual = max(0.0, float((problem.lb - dq).max()), float((dq - problem.ub).max()))
-    active: tuple[int, ...] = ()
+    lb, ub = problem.lb, problem.ub
+    if max(float((lb - x).max()), float((x - ub).max())) > FEASIBILITY_TOLERANCE:
+        return None
+    dq = np.minimum(np.maximum(x, lb), ub)
+    residual, active = max(0.0, float((lb - dq).max()), float((dq - ub).max())), ()
     if problem.G is not None:
         margin = problem.G @ dq - problem.h
         residual = max(residual, float(margin.max()))
+        if rows and not residual <= FEASIBILITY_TOLERANCE:  # also rejects NaN
+            return None
         active = tuple((margin > -FEASIBILITY_TOLERANCE).nonzero()[0].tolist())
     return Resolution(dq, status, fallback, residual, solve_time, active, slack)

@@ -23,12 +23,12 @@ def as_finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> n
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: expected a numeric array, got {type(value).__name__} ({exc})") from None
-    if shape is not None:
+    if shape is not None and arr.shape != shape:  # the exact shape first: the per-step case
         ok = arr.ndim == len(shape) and all(s == -1 or s == n for s, n in zip(shape, arr.shape))
         if not ok:
             want = "(" + ", ".join("any" if s == -1 else str(s) for s in shape) + ")"
             raise InputError(f"{name}: expected shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{name}: contains NaN or inf: {arr}")
     return arr
 
