@@ -10,7 +10,9 @@ put back at the start every 100 steps, ``q`` integrated each step. Three measure
    ``--other-steps``;
 2. the Mico2 with the default QP against the obstacle count (1, 4, 16, 64 capsules: the sphere
    alone, then the human arm and the sphere plus capsules out of range), over ``--steps``;
-3. DoF: the Panda (7) against the Mico2 (6), from the rows of 1.
+3. DoF: the Panda (7) against the Mico2 (6), from the rows of 1;
+4. where a step's time goes: each stage of the Mico2 step (default QP, look-ahead off) timed
+   in place, inside ``--stage-steps`` real steps (:func:`stages`).
 
 Each row has the wall-clock time (``time.perf_counter_ns``) and the thread CPU time
 (``time.thread_time_ns``) of the same calls: on a loaded machine the wall clock includes
@@ -25,14 +27,20 @@ writes ``step_timing.md``, ``step_timing.csv`` and ``step_timing.png`` in ``--ou
 from __future__ import annotations
 
 import argparse
+import contextlib
+import time
 from pathlib import Path
+
+import numpy as np
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from vpf_qp import bench, solvers  # noqa: E402
+from vpf_qp import bench, fields, qp, solvers  # noqa: E402
+from vpf_qp import planner as planner_module  # noqa: E402
+from vpf_qp.planner import Planner  # noqa: E402
 from vpf_qp.sweep import ProgressBar  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -72,6 +80,97 @@ def measure(robots: list[str], names: list[str], headline: set[str], steps: int,
         bar.update()
     bar.close()
     return rows, by_count
+
+
+#: Each stage of the breakdown: its label, and where the planner finds the callable (a module
+#: or the planner's own attribute path, and the name). Timed in place, inside real steps.
+STAGES = (
+    ("pack obstacles", planner_module, "pack_obstacles"),
+    ("kinematics: Robot.update (Pinocchio)", "robot", "update"),
+    ("distances", planner_module, "capsule_distances"),
+    ("pairs in range, point Jacobians", "", "_pairs"),
+    ("attraction", "", "_attraction"),
+    ("repulsion (fields)", fields, "combine_repulsion"),
+    ("joint bounds: position limit", "position_limit", "bounds"),
+    ("joint bounds: intersection", planner_module, "intersect_by_priority"),
+    ("distance rows", "distance_limit", "inequalities"),
+    ("cost terms", "", "_cost_terms"),
+    ("compose QP", qp, "compose"),
+    ("QP solve (backend, its data check included)", "backend", "solve"),
+    ("answer check", qp, "_checked"),
+)
+
+
+@contextlib.contextmanager
+def _timed_stages(planner: Planner, record: dict[str, list[int]]):
+    """Wrap each of :data:`STAGES` so that every call inside ``planner.step`` adds its wall time
+    (ns) to ``record[label]``; restored on exit."""
+    restore = []
+    for label, owner, name in STAGES:
+        if isinstance(owner, str):  # an attribute path from the planner: patch the instance
+            target = planner
+            for part in filter(None, owner.split(".")):
+                target = getattr(target, part)
+        else:
+            target = owner
+        original = getattr(target, name)
+        times = record.setdefault(label, [])
+
+        def timed(*args, _original=original, _times=times, **kwargs):
+            t0 = time.perf_counter_ns()
+            result = _original(*args, **kwargs)
+            _times.append(time.perf_counter_ns() - t0)
+            return result
+
+        had_own = isinstance(owner, str) and name in vars(target)
+        setattr(target, name, timed)
+        restore.append((target, name, original, isinstance(owner, str) and not had_own))
+    try:
+        yield
+    finally:
+        for target, name, original, drop in reversed(restore):
+            if drop:
+                delattr(target, name)  # back to the class's method
+            else:
+                setattr(target, name, original)
+
+
+def stages(steps: int) -> list[dict]:
+    """Where a Mico2 step's time goes (default QP, look-ahead off), measured inside real steps.
+
+    Each stage of :data:`STAGES` is wrapped with a timer while the benchmark scene runs
+    ``steps`` steps; a stage's time is its median call times its calls per step (µs per
+    step). The wrappers add about a microsecond each, so the whole step is timed
+    again without them; "rest" is that step minus the stages (the step's own bookkeeping: input
+    checks, goal cache, mode logic, diagnostics, glue between stages).
+    """
+    scene = bench.scene("mico2")
+    record: dict[str, list[int]] = {}
+    planner = Planner(scene.robot, scene.config)
+    with _timed_stages(planner, record):
+        _run(planner, scene, steps)
+    whole = bench.time_steps(solvers.default(), steps, scene, "none").summary()["step_median_us"]
+    calls = bench.WARMUP_STEPS + steps
+    missed = [label for label, _, _ in STAGES if len(record[label]) < calls]
+    if missed:  # the step no longer goes through these: the breakdown would be wrong
+        raise RuntimeError(f"stages not called on every step: {missed}")
+    rows = [{"stage": label, "us_per_step": float(np.median(record[label])) / 1e3 * len(record[label]) / calls}
+            for label, _, _ in STAGES]
+    rows.append({"stage": "rest of the step", "us_per_step": max(0.0, whole - sum(r["us_per_step"] for r in rows))})
+    rows.append({"stage": "whole step (median, no wrappers)", "us_per_step": whole})
+    for r in rows:
+        r["share"] = r["us_per_step"] / whole
+    return rows
+
+
+def _run(planner: Planner, scene: bench.Scene, steps: int) -> None:
+    """The timing loop of :func:`vpf_qp.bench.time_steps`, untimed: the same resets and integration."""
+    q = scene.q_start
+    for i in range(bench.WARMUP_STEPS + steps):
+        if i % bench.EPISODE_STEPS == 0:
+            q = scene.q_start
+            planner.reset()
+        q = scene.robot.integrate(q, planner.step(q, scene.goal, scene.obstacles, bench.DT).dq, bench.DT)
 
 
 def _row(rows: list[dict], **match) -> dict | None:
@@ -152,12 +251,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--other-steps", type=int, default=300, help="timed steps of the other backends")
     parser.add_argument("--robots", default=",".join(bench.ROBOTS))
     parser.add_argument("--solvers", default=None, help="backends (default: every installed one)")
+    parser.add_argument("--stage-steps", type=int, default=3000, help="steps of the time breakdown by stage")
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     robots = args.robots.split(",")
     names = args.solvers.split(",") if args.solvers else solvers.available()
     env_before = bench.environment()
     rows, by_count = measure(robots, names, {solvers.default(), "pinv"}, args.steps, args.other_steps)
+    breakdown = stages(args.stage_steps)
     env = {**env_before, "load average at the end": bench.environment()["load average (1, 5, 15 min)"]}
 
     one = _row(by_count, obstacles=1, lookahead=True)
@@ -182,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
          + bench.markdown_table(count_rows, ratio_columns)),
         ("Against the degrees of freedom", "Default QP; ratio: median over the Mico2's with the same look-ahead.\n\n"
          + bench.markdown_table(dof_rows, ratio_columns)),
+        ("Where a step's time goes", f"Mico2, default QP, look-ahead off: each stage timed in place over "
+         f"{args.stage_steps} steps (µs per step, wall clock; rest = the median step minus the stages).\n\n"
+         + bench.markdown_table(breakdown, (("stage", "stage"), ("us_per_step", "µs per step"), ("share", "share of the step")))),
     ]
     args.out.mkdir(parents=True, exist_ok=True)
     md, csv_path = bench.write_report(args.out / "step_timing", "Control-step timing", env, sections,

@@ -77,10 +77,12 @@ def test_write_report(tmp_path):
 def test_step_timing_script(tmp_path, capsys):
     module = _script("step_timing")
     assert module.main(["--steps", "20", "--other-steps", "10", "--robots", "mico2,panda",
-                        "--solvers", f"{solvers.default()},pinv", "--out", str(tmp_path)]) == 0
+                        "--solvers", f"{solvers.default()},pinv", "--stage-steps", "30", "--out", str(tmp_path)]) == 0
     text = (tmp_path / "step_timing.md").read_text()
-    for heading in ("## Goals", "## Per robot and backend", "## Against the obstacle count", "## Against the degrees of freedom"):
+    for heading in ("## Goals", "## Per robot and backend", "## Against the obstacle count", "## Against the degrees of freedom",
+                    "## Where a step's time goes"):
         assert heading in text
+    assert "| distances |" in text and "| QP solve (backend, its data check included) |" in text
     assert (tmp_path / "step_timing.png").stat().st_size > 0
     rows = [r for r in csv.DictReader(l for l in (tmp_path / "step_timing.csv").read_text().splitlines() if not l.startswith("#"))]
     assert len(rows) == 2 * 2 * 2 + 3 * 2  # robot x backend x look-ahead, then 1, 16, 64 capsules x look-ahead
