@@ -14,7 +14,9 @@ One task for every controller, each built the way its library is meant to be use
   ``CollisionAvoidanceLimit`` on a MuJoCo model of the same capsules, generated here from the
   Pinocchio model;
 * the same QP solver, DAQP (``daqp_native`` in vpf-qp, ``"daqp"`` through qpsolvers in pink
-  and mink), dt = 10 ms, 800 steps.
+  and mink), dt = 10 ms, 3000 steps: 30 s, long enough for vpf-qp's slow-fast-slow reach
+  (the paper's plateau speed is 0.0525 m/s) and its detour around the sphere to end, so that
+  the outcome columns compare arrivals and not only the first seconds.
 
 A step is what a control loop runs each period: vpf-qp's ``planner.step`` (kinematics,
 distances, fields, QP); pink's and mink's configuration update (kinematics, Jacobians,
@@ -22,7 +24,7 @@ collision distances) and ``solve_ik``. Integration is outside the timing, as in
 :mod:`vpf_qp.bench`. The minimum distance is measured with vpf-qp's capsule distances for
 every controller. A library that is not installed gets a row saying so.
 
-    python benchmarks/peers.py [--steps 800] [--out benchmarks/results]
+    python benchmarks/peers.py [--steps 3000] [--out benchmarks/results]
 
 writes ``peers.md``, ``peers.csv`` and ``peers.png`` in ``--out``.
 """
@@ -226,7 +228,7 @@ def run(task: Task, name: str, controller: Callable[[np.ndarray], np.ndarray], s
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=800)
+    parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     task = Task()

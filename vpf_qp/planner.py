@@ -317,7 +317,8 @@ class Planner:
         min_distance = float(distances.distance.min()) if distances.distance.size else math.inf
 
         p_ee = pose.translation
-        goal_distance = float(np.linalg.norm(goal.position - p_ee))
+        to_goal = goal.position - p_ee
+        goal_distance = math.sqrt(float(to_goal @ to_goal))
         goal_angle = 0.0 if goal.rotation is None else float(np.linalg.norm(pin.log3(goal.rotation @ pose.rotation.T)))
         if state.d0 is None:
             state.d0, state.theta0 = goal_distance, goal_angle
@@ -372,8 +373,8 @@ class Planner:
             goal_distance=goal_distance,
             goal_angle=goal_angle,
             repulsion_active=bool(repulsion.capsule.size),
-            repulsion_links=tuple(int(k) for k in repulsion.capsule),
-            repulsion_speeds=tuple(float(v) for v in np.linalg.norm(repulsion.velocity, axis=1)),
+            repulsion_links=tuple(repulsion.capsule.tolist()),
+            repulsion_speeds=tuple(np.linalg.norm(repulsion.velocity, axis=1).tolist()),
             v_att=v_att,
             omega_att=omega_att,
             solver=self.solver,
@@ -397,7 +398,8 @@ class Planner:
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
             info = dataclasses.replace(info, faults=faults + ("overrun",))
-        self.fault_counts.update(info.faults)
+        if info.faults:
+            self.fault_counts.update(info.faults)
         return Step(dq, info)
 
     def _faults(self, q, resolution, relaxed_joints, stale) -> tuple[str, ...]:
@@ -496,7 +498,7 @@ class Planner:
         problem = qp.compose(terms, bounds, rows, workspace)
         self.last_problem = problem
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
-        relaxed_joints = tuple(int(i) for i in np.flatnonzero(relaxed))
+        relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size))
 
     def _cost_terms(self, q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal) -> list:
@@ -754,7 +756,7 @@ def _check_dt(dt) -> float:
 def _same_goal(a, b) -> bool:
     if isinstance(a, pin.SE3) or isinstance(b, pin.SE3):
         return isinstance(a, pin.SE3) and isinstance(b, pin.SE3) and a.isApprox(b, 0.0)
-    return isinstance(b, np.ndarray) and a.shape == b.shape and np.array_equal(a, b)
+    return isinstance(b, np.ndarray) and a.shape == b.shape and bool((a == b).all())
 
 
 def _reach_bound(robot) -> float:
