@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 
 import numpy as np
@@ -41,6 +42,15 @@ def test_dask_local_cluster_gives_the_serial_rows(serial):
     rows = sweep.run(TASKS, "dask", n_workers=1, threads_per_worker=2, processes=False, progress=False)
     np.testing.assert_equal([sweep.comparable(r) for r in rows], [sweep.comparable(r) for r in serial])
     assert all(set(sweep.TIMING_KEYS) <= set(r) for r in rows)
+
+
+@pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason='dask.distributed is not installed (pip install "dask[distributed]")')
+def test_map_runs_keeps_the_items_order_on_a_process_cluster():
+    """Any picklable function, here on worker processes: results in the items' order."""
+    items = list(range(12))
+    square = functools.partial(pow, exp=2)
+    assert sweep.map_runs(square, items, progress=False) == [i * i for i in items]
+    assert sweep.map_runs(square, items, "dask", n_workers=2, processes=True, progress=False) == [i * i for i in items]
 
 
 def test_refusals():

@@ -153,33 +153,55 @@ def run(
     processes: bool = True,
     progress: bool = True,
 ) -> list[dict[str, Any]]:
-    """One :func:`run_task` row per task, in the tasks' order.
+    """One :func:`run_task` row per task, in the tasks' order (executors as :func:`map_runs`)."""
+    return map_runs(
+        run_task, tasks, executor, scheduler=scheduler, n_workers=n_workers, threads_per_worker=threads_per_worker,
+        processes=processes, progress=progress, note=lambda task: f"{task.robot} seed {task.seed}",
+    )
+
+
+def map_runs(
+    function: Callable[[Any], Any],
+    items: Sequence[Any],
+    executor: Literal["serial", "dask"] = "serial",
+    *,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    threads_per_worker: int = 1,
+    processes: bool = True,
+    progress: bool = True,
+    label: str = "sweep",
+    note: Callable[[Any], str] | None = None,
+) -> list[Any]:
+    """``[function(item) for item in items]``, in the items' order, here or on Dask.
 
     ``executor="serial"`` runs them here, one after the other; ``"dask"`` on a
     :class:`dask.distributed.LocalCluster` of ``n_workers`` (Dask's default: one per core)
     with ``threads_per_worker`` threads, worker processes unless ``processes=False``; a
     ``scheduler`` address (``"tcp://host:8786"``) sends them to that cluster instead (implies
     Dask). One worker thread per core keeps the step times of one run free of the others'.
-    ``progress`` shows a bar on a terminal.
+    ``function`` must not rely on shared state, so that the results do not depend on the
+    executor; Dask pickles it with cloudpickle, so a script's own function works too.
+    ``progress`` shows a bar labelled ``label`` on a terminal, ``note(item)`` the serial item.
     """
     if executor not in ("serial", "dask"):
         raise InputError(f"executor: expected 'serial' or 'dask', got {executor!r}")
-    bar = ProgressBar(len(tasks)) if progress else None
+    bar = ProgressBar(len(items), label) if progress else None
     try:
         if executor == "serial" and scheduler is None:
-            rows = []
-            for task in tasks:
-                rows.append(run_task(task))
+            results = []
+            for item in items:
+                results.append(function(item))
                 if bar:
-                    bar.update(note=f"{task.robot} seed {task.seed}")
-            return rows
-        return _run_dask(tasks, scheduler, n_workers, threads_per_worker, processes, bar)
+                    bar.update(note=note(item) if note else "")
+            return results
+        return _map_dask(function, items, scheduler, n_workers, threads_per_worker, processes, bar)
     finally:
         if bar:
             bar.close()
 
 
-def _run_dask(tasks, scheduler, n_workers, threads_per_worker, processes, bar) -> list[dict[str, Any]]:
+def _map_dask(function, items, scheduler, n_workers, threads_per_worker, processes, bar) -> list[Any]:
     from dask.distributed import Client, LocalCluster, as_completed
 
     if scheduler is not None:
@@ -189,8 +211,8 @@ def _run_dask(tasks, scheduler, n_workers, threads_per_worker, processes, bar) -
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        # pure=False: two equal tasks are two runs (their timings differ), not one cached result.
-        futures = client.map(run_task, list(tasks), pure=False)
+        # pure=False: two equal items are two runs (their timings differ), not one cached result.
+        futures = client.map(function, list(items), pure=False)
         for _ in as_completed(futures):
             if bar:
                 bar.update()
