@@ -17,14 +17,17 @@ virtual target (the planner's full method), through :mod:`vpf_qp.sweep`. Per bac
   included, so there is no failed run to penalise.
 
     python benchmarks/solver_comparison.py [--per-robot 4] [--robots mico2,jaco2,panda,ur5] [--seed 0]
-                                           [--horizon 25] [--solvers osqp,daqp] [--executor serial|dask] [--scheduler tcp://host:8786]
+                                           [--horizon 25] [--solvers osqp,daqp] [--executor dask|serial]
+                                           [--scheduler tcp://host:8786] [--workers 2]
 
 ``--horizon`` replaces the scenarios' own durations (straight-path time + 6 s), which the
 slow-fast-slow profile often overruns before arriving (see benchmarks/table1.py, which uses 25 s).
 
 writes ``solver_comparison.md``, ``solver_comparison.csv`` (one row per backend) and
-``solver_comparison.png`` in ``--out``. The serial executor (default) keeps the runs from
-sharing the cores; Dask workers running side by side inflate each other's wall-clock times
+``solver_comparison.png`` in ``--out``. The runs go to a Dask ``LocalCluster`` (one worker
+process per core, one thread each) by default, or to an existing cluster with ``--scheduler``;
+the rows are the same whatever the executor, except the timings. ``--executor serial`` keeps
+the runs from sharing the cores: workers side by side inflate each other's wall-clock times
 (the CPU times less so).
 """
 
@@ -107,15 +110,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--horizon", type=float, default=None,
                         help="duration of every run (s; default: the scenario's own, which is often too short to arrive)")
     parser.add_argument("--solvers", default=None, help="QP backends (default: every installed one)")
-    parser.add_argument("--executor", choices=("serial", "dask"), default="serial")
-    parser.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
+    sweep.add_executor_arguments(parser)
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     names = args.solvers.split(",") if args.solvers else [n for n in solvers.available() if solvers.get(n).kind == "qp"]
     tasks = [sweep.Task(robot, args.seed + i, planner={**PLANNER, "solver": name}, duration=args.horizon)
              for robot in args.robots.split(",") for i in range(args.per_robot) for name in names]
     env = bench.environment()
-    rows = sweep.run(tasks, args.executor, scheduler=args.scheduler)
+    rows = sweep.run(tasks, **sweep.executor_options(args))
     env["load average at the end"] = bench.environment()["load average (1, 5, 15 min)"]
     table = [summarise(name, [r for r in rows if r["solver"] == name]) for name in names]
     best = min(r["sgm_s"] for r in table)

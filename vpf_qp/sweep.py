@@ -18,6 +18,8 @@ Dask executors.
 
 from __future__ import annotations
 
+import argparse
+import importlib.util
 import sys
 import time
 from dataclasses import dataclass, field
@@ -221,6 +223,26 @@ def _map_dask(function, items, scheduler, n_workers, threads_per_worker, process
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def dask_available() -> bool:
+    """Whether ``dask.distributed`` is installed (the ``sweep`` extra)."""
+    return importlib.util.find_spec("distributed") is not None
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """The command-line options of a sweep's executor, the same in every script that runs one:
+    ``--executor`` (a Dask ``LocalCluster`` by default when Dask is installed, else serial),
+    ``--scheduler`` (an existing cluster's address) and ``--workers`` (LocalCluster size)."""
+    parser.add_argument("--executor", choices=("serial", "dask"), default="dask" if dask_available() else "serial",
+                        help="where the runs execute (default: a Dask LocalCluster when dask[distributed] is installed)")
+    parser.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler, e.g. tcp://host:8786")
+    parser.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per core)")
+
+
+def executor_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`map_runs` from :func:`add_executor_arguments`' options."""
+    return {"executor": args.executor, "scheduler": args.scheduler, "n_workers": args.workers}
 
 
 def comparable(row: Mapping[str, Any]) -> dict[str, Any]:
