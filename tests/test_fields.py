@@ -17,6 +17,7 @@ from vpf_qp.fields import (
     combine_repulsion,
     orientation_speed,
     orientation_velocity,
+    reanchor_start,
     repulsion_speed,
     repulsive_velocity,
     traditional_attraction_speed,
@@ -114,6 +115,57 @@ def test_attraction_starts_at_the_floor_and_stays_there_beyond_the_start(c, extr
     assert attraction_speed(d0, d0, c) == pytest.approx(floor, abs=1e-15)
     assert attraction_speed(d0 + 0.1, d0, c) == pytest.approx(floor, abs=1e-15)
     assert attraction_speed(1e6, d0, c) == pytest.approx(floor, abs=1e-15)
+
+
+def _push_back_and_return(c: PlannerConfig, push: float, reanchor: bool, dt: float = 0.01):
+    """1-D closed loop on the goal distance: the arm starts at rest at d0 = 0.5 m and is pushed
+    back by ``push`` (m) at a net 0.05 m/s (the repulsion winning), then follows the
+    attraction alone. Returns the time (s) from the end of the push until it is back at the
+    start distance, and the commanded speeds of the whole run."""
+    d0 = d = 0.5
+    speeds, pushing, t_back = [], True, 0.0
+    for _ in range(200_000):
+        if reanchor:
+            d0 = reanchor_start(d, d0)
+        v = attraction_speed(d, d0, c)
+        speeds.append(v)
+        if pushing:
+            d += 0.05 * dt
+            pushing = d < 0.5 + push
+            continue
+        d -= v * dt
+        t_back += dt
+        if d <= 0.5:
+            return t_back, np.array(speeds)
+    raise AssertionError("never came back")
+
+
+@pytest.mark.parametrize(("push", "ratio"), [(0.02, 0.7), (0.1, 0.3), (0.3, 0.25)])
+def test_pushed_back_arm_reaccelerates_instead_of_crawling(push, ratio):
+    """Beyond the start distance Eq. 2 gives only the floor speed (2.6 mm/s with the paper's
+    parameters): 0.1 m of push-back took ~40 s to undo. Re-anchoring the start where the arm
+    was pushed to lets it re-accelerate along the sine, without a speed jump beyond the
+    profile's own acceleration (the largest slope times the plateau speed)."""
+    c = PlannerConfig()
+    crawl_time, _ = _push_back_and_return(c, push, reanchor=False)
+    back_time, speeds = _push_back_and_return(c, push, reanchor=True)
+    floor = c.start_speed_floor * c.v_top
+    assert crawl_time == pytest.approx(push / floor, rel=0.05)  # the crawl the fix removes
+    print(f"push {push} m: back in {back_time:.1f} s instead of {crawl_time:.1f} s")
+    assert back_time < ratio * crawl_time
+    # The profile's fastest acceleration along the motion: slope (1/s) times speed (m/s).
+    bound = max_slope(c, 0.5 + push) * c.v_top
+    assert np.abs(np.diff(speeds)).max() / 0.01 <= bound * 1.01
+
+
+def test_reanchor_keeps_the_start_within_the_profile_and_the_speed_continuous():
+    c = PlannerConfig()
+    assert reanchor_start(0.4, 0.5) == 0.5  # moving in: the plan's start holds
+    assert reanchor_start(0.6, 0.5) == 0.6  # pushed out: start again from there
+    for d0 in (0.1, 0.36, 0.5, 1.2):  # short start, d_acc_min zone, Eq. 2 zone
+        for d in (d0 + 1e-9, d0 + 0.05, d0 + 0.5):
+            # The re-anchored speed at the arm's distance equals the one before re-anchoring.
+            assert attraction_speed(d, reanchor_start(d, d0), c) == pytest.approx(attraction_speed(d, d0, c), abs=1e-12)
 
 
 def test_default_start_speed_is_the_documented_floor():

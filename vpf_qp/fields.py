@@ -12,7 +12,8 @@ Attraction (Eq. 1-2, "slow-fast-slow") acts on the end-effector: :func:`attracti
 :func:`attraction_velocity`, and the same profile on the rotation angle,
 :func:`orientation_speed`, :func:`orientation_velocity`. ``d0`` (``theta0``) is the distance
 (angle) to the goal when the current plan started; the planner stores it and resets it on every
-re-plan (new goal, or the virtual target of section 2.3 reached).
+re-plan (new goal, or the virtual target of section 2.3 reached), and moves it out with the arm
+when the repulsion pushes the arm beyond it (:func:`reanchor_start`).
 
 Repulsion (Eq. 3, with the buffer zone ``(d_s, d_f]``): :func:`repulsion_speed`,
 :func:`repulsive_velocity`.
@@ -105,6 +106,21 @@ def attraction_speed(d: float, d0: float, config: PlannerConfig) -> float:
     """
     c = config
     return c.alpha * c.d_max * _profile(d, d0, c.d_max, c.d_1, c.d_acc_min, c.start_speed_floor)
+
+
+def reanchor_start(x: float, x0: float) -> float:
+    """The start distance (m) or angle (rad) of the slow-fast-slow profile after a step at ``x``.
+
+    Eq. 2 anchors the acceleration zone on the distance ``x0`` at the start of the plan; an arm
+    pushed back beyond it (by the repulsion) would get only the floor speed
+    ``start_speed_floor * v_top`` until it is back at ``x0``, a crawl of 2.6 mm/s with the
+    paper's parameters however far it was pushed. Re-anchoring the start where the arm now
+    is (``max(x0, x)``) treats the push-back as a new start from rest: the speed there is the
+    floor either way (the profile is continuous at the anchor, so re-anchoring never makes the
+    commanded speed jump), and as soon as the arm moves in again it re-accelerates along the
+    acceleration sine instead of crawling. Within the profile (``x <= x0``) nothing changes.
+    """
+    return x if x > x0 else x0
 
 
 def _along(e: np.ndarray, speed: float, d: float, split: str, out: np.ndarray) -> np.ndarray:

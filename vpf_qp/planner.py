@@ -321,6 +321,10 @@ class Planner:
         mode = "attract"
         if self.oscillation == "virtual_target" and state.detour is not None:
             mode = self._follow_detour(p_ee, ee_velocity, goal, obstacles, obstacle_set, dt)
+        if mode == "attract":  # pushed back beyond the start: start again from there, not crawl
+            # (not during a detour: _start_detour anchors d0 for the hand-over at G)
+            state.d0 = fields.reanchor_start(goal_distance, state.d0)
+            state.theta0 = fields.reanchor_start(goal_angle, state.theta0)
         v_att, omega_att = self._attraction(pose, goal, mode)
         if mode == "detour":
             v_att = self._detour_velocity(p_ee)
