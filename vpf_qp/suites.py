@@ -81,6 +81,75 @@ def random_human_arm(
     raise ConfigError(f"random scenario: no human-arm placement clear of {robot.name} in 100 draws (seed {seed})")
 
 
+def _reach_scenario(robot, start, goal, *, duration, dt, obstacles, planner, description, source, name) -> Scenario:
+    """A reach from joint angles ``start`` to ``goal`` (rad) among ``obstacles`` (scenario-file
+    mappings), built through :func:`vpf_qp.scenarios.from_mapping`: the shape every random
+    suite shares."""
+    mapping = {
+        "description": description,
+        "robot": robot.name,
+        "units": "rad",
+        "start": start.tolist(),
+        "goal": {"q": goal.tolist()},
+        "duration": duration,
+        "dt": dt,
+        "planner": planner,
+        "obstacles": obstacles,
+    }
+    return from_mapping(mapping, source=source, name=name, robot=robot)
+
+
+def arm_clearance(robot, q, scenario: Scenario) -> float:
+    """Smallest surface distance (m) of the whole arm at ``q`` (rad) to the scenario's obstacles at t = 0."""
+    robot.update(np.asarray(q, dtype=float))
+    A, B, R = robot.capsule_segments()
+    return float(capsule_distances(A, B, R, pack_obstacles(scenario.obstacles_at(0.0))).distance.min())
+
+
+#: Random static spheres blocking the path: radius (m), centre position along the straight
+#: end-effector path (fraction of its length), largest lateral / vertical offset from it (m).
+SPHERE_RADIUS = (0.04, 0.08)
+SPHERE_ALONG = (0.3, 0.7)
+SPHERE_OFFSET = 0.03
+#: Separate random stream for the sphere suite, so that sphere seed k and arm seed k differ.
+SPHERE_STREAM = 0x7AB1E1
+SPHERE_MAX_DRAWS = 5000
+
+
+def random_sphere_block(robot, seed: int, *, dt: float = 0.1, duration: float = 25.0) -> Scenario:
+    """A random reach with a static sphere blocking the straight end-effector path.
+
+    Start and goal from :func:`_joint_pair`; a sphere of radius ``SPHERE_RADIUS`` (0.04-0.08 m),
+    centred at ``SPHERE_ALONG`` (30-70 %) of the straight path and up to ``SPHERE_OFFSET``
+    (3 cm) beside / above / below it, in the path's frame. Draws in which the arm at the start
+    or at the goal is closer than ``d_safe`` to the sphere are redrawn (such a run would breach
+    the safety distance before or after any control). With paths of 0.15-0.6 m a sphere there
+    is always within ``d_f`` of the arm at the start or the goal, so a stricter rule (start and
+    goal outside the field) accepts no draw at all: the arm typically starts or ends inside
+    the repulsive field. ``dt`` (s) and ``duration`` (s) are the scenario's.
+    """
+    rng = np.random.default_rng([SPHERE_STREAM, seed])
+    config = PlannerConfig()
+    for _ in range(SPHERE_MAX_DRAWS):
+        start, goal = _joint_pair(robot, rng)
+        path = PathFrame.between(robot.ee_position(start), robot.ee_position(goal))
+        radius = float(rng.uniform(*SPHERE_RADIUS))
+        centre = [
+            float(rng.uniform(*SPHERE_ALONG) * path.length),
+            float(rng.uniform(-SPHERE_OFFSET, SPHERE_OFFSET)),
+            float(rng.uniform(-SPHERE_OFFSET, SPHERE_OFFSET)),
+        ]
+        scenario = _reach_scenario(
+            robot, start, goal, duration=duration, dt=dt, planner={},
+            obstacles=[{"type": "sphere", "frame": "path", "radius": radius, "center": centre}],
+            description=f"random static sphere on the straight path, seed {seed}",
+            source=f"<table1 random_sphere seed={seed}>", name=f"sphere_{robot.name}_{seed}",
+        )
+        if min(arm_clearance(robot, start, scenario), arm_clearance(robot, goal, scenario)) >= config.d_safe:
+            return scenario
+    raise ConfigError(f"random sphere: no placement for {robot.name} in {SPHERE_MAX_DRAWS} draws (seed {seed})")
+
+
 def _draw_human_arm(robot, rng, seed, hand_speed, dt, solver, config) -> Scenario:
     start, goal = _joint_pair(robot, rng)
     path = PathFrame.between(robot.ee_position(start), robot.ee_position(goal))
@@ -103,16 +172,9 @@ def _draw_human_arm(robot, rng, seed, hand_speed, dt, solver, config) -> Scenari
         "elbow": [0.0, side * 0.33, 0.0],
         "shoulder": [-0.05, side * 0.55, 0.25],
     }
-    planner = {"solver": solver} if solver is not None else {}
-    mapping = {
-        "description": f"random human-arm reach, seed {seed}",
-        "robot": robot.name,
-        "units": "rad",
-        "start": start.tolist(),
-        "goal": {"q": goal.tolist()},
-        "duration": duration,
-        "dt": dt,
-        "planner": planner,
-        "obstacles": [obstacle],
-    }
-    return from_mapping(mapping, source=f"<random_human_arm seed={seed}>", name=f"random_{robot.name}_{seed}", robot=robot)
+    return _reach_scenario(
+        robot, start, goal, duration=duration, dt=dt, obstacles=[obstacle],
+        planner={"solver": solver} if solver is not None else {},
+        description=f"random human-arm reach, seed {seed}",
+        source=f"<random_human_arm seed={seed}>", name=f"random_{robot.name}_{seed}",
+    )
