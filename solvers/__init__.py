@@ -20,7 +20,7 @@ through ``backend.resolve(J_ee, twist, J_points, v_points) -> dq``: ``"pinv"`` a
 
 from .pseudo_inverse import DlsBackend, PinvBackend, PseudoInverseBackend
 from .qp_backend import QpBackend
-from .registry import DEFAULT_PREFERENCE, Backend, available, default, get, missing, names
+from .registry import DEFAULT_PREFERENCE, Backend, available, config_options, default, get, missing, names
 from .solution import Solution, primal_residual
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "Solution",
     "DEFAULT_PREFERENCE",
     "available",
+    "config_options",
     "default",
     "get",
     "missing",

@@ -68,6 +68,12 @@ class PinvBackend(PseudoInverseBackend):
     near a singular configuration the joint velocities become huge though finite. That is the
     paper's method, and the reason the library resolves velocities with a QP under joint
     velocity and acceleration limits instead.
+
+    A larger ``floor`` makes this a truncated SVD: directions whose singular value is at or
+    below it are dropped rather than inverted, bounding the gain at ``1/floor``. The planner
+    sets it from ``PlannerConfig.pinv_cutoff`` (default 1e-6, the literal inverse; 0.01 m/rad
+    bounds the gain at 100 rad/m). Dropping a direction means the requested velocity along it
+    is not delivered at all, which is the price of not exploding there.
     """
 
     name = "pinv"
@@ -78,7 +84,7 @@ class PinvBackend(PseudoInverseBackend):
 
     def _gains(self, s: np.ndarray) -> np.ndarray:
         cutoff = np.maximum(self.rcond * s[..., :1], self.floor)
-        kept = s > cutoff
+        kept = s > cutoff  # at or below the cut-off: dropped (truncated SVD)
         return np.where(kept, 1.0 / np.where(kept, s, 1.0), 0.0)
 
 

@@ -106,6 +106,18 @@ def default() -> str:
     raise SolverError(f"none of the default QP backends {DEFAULT_PREFERENCE} is installed: {missing()}")
 
 
+def config_options(name: str, config: Any) -> dict[str, Any]:
+    """The constructor options of backend ``name`` that a :class:`vpf_qp.PlannerConfig` sets.
+
+    Only ``"pinv"`` has one: its singular-value cut-off ``floor`` is
+    ``config.pinv_cutoff`` (m/rad). Kept here, beside the registry, so that the planner builds
+    every backend the same way and a new configurable backend needs no planner change.
+    """
+    if name == "pinv":
+        return {"floor": config.pinv_cutoff}
+    return {}
+
+
 def get(name: str, **options: Any) -> Backend:
     """A fresh backend object; ``options`` override its defaults (solver settings for QP backends).
 

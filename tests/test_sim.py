@@ -70,6 +70,33 @@ def test_oscillation_appears_without_handling(free, field):
     np.testing.assert_allclose(tr.obstacle_a, tr.obstacle_b)  # a sphere
 
 
+def run_with(name: str, field: str, oscillation: str, **overrides):
+    sc = scenarios.load(name, robot=ROBOT)
+    options = {**sc.planner_options, "field": field, "oscillation": oscillation}
+    config = sc.config().replace(**overrides)
+    tr = simulate(ROBOT, Planner(ROBOT, config, **options), sc)
+    return tr, evaluate(tr, config, ROBOT)
+
+
+def test_figure9_oscillation_disappears_through_a_truncated_pinv():
+    """Figure 9 on the `oscillation` scenario, through the paper's pseudo-inverse read as a
+    truncated SVD (singular values <= 0.01 m/rad dropped): the improved field with the virtual
+    target arrives with no field re-entry, while the traditional field through the same
+    resolver re-enters again and again (Figure 7). Through the literal pseudo-inverse the
+    improved field re-enters 3 times: the Mico2's wrist passes a singularity (s_min 0.002
+    m/rad) and single steps of 6-12 rad/s kick the hand 0.5-1.6 cm out of the field, which the
+    monitor's 2 cm hysteresis does not count, so no detour starts (docs/table1.md)."""
+    tr, m = run_with("oscillation", "improved", "virtual_target", pinv_cutoff=0.01)
+    print("\nimproved + VT, tsvd:", m.as_dict())
+    assert m.arrived and m.collisions == 0
+    assert m.field_reentries == 0
+    assert np.abs(tr.dq).max() < 2.0  # no singular kick (literal: 8 rad/s)
+    _, trad = run_with("oscillation", "traditional", "none", pinv_cutoff=0.01)
+    assert trad.field_reentries >= 5
+    _, literal = run_with("oscillation", "improved", "virtual_target")
+    assert literal.field_reentries >= 2 and literal.arrived
+
+
 def test_human_arm_runs_to_completion():
     sc, tr, m = run("human_arm")
     print("\nhuman_arm (scenario options):", sc.planner_options, m.as_dict())

@@ -328,3 +328,28 @@ def test_daqp_native_says_infeasible_when_the_bounds_contradict():
     problem = qpsolvers.Problem(np.eye(2), np.zeros(2), lb=np.array([1.0, 0.0]), ub=np.array([-1.0, 1.0]))
     solution = registry.get("daqp_native").solve(problem)
     assert not solution.found and "infeasible" in solution.status
+
+
+def test_pinv_cutoff_truncates_small_singular_values_and_the_planner_passes_it():
+    """``PlannerConfig.pinv_cutoff`` makes "pinv" a truncated SVD: a direction whose singular
+    value is at or below it is dropped, so the gain is at most 1/cutoff; above it the
+    pseudo-inverse is exact."""
+    from vpf_qp.config import PlannerConfig
+    from vpf_qp.planner import Planner
+    from vpf_qp.robots import load_robot
+    from vpf_qp.solvers import PinvBackend
+
+    J = np.zeros((6, 6))
+    J[np.arange(6), np.arange(6)] = [0.5, 0.4, 0.3, 0.2, 0.1, 0.005]  # s_min 5 mm/rad
+    v = np.ones(6) * 0.05
+    literal = PinvBackend()._apply(J, v)
+    truncated = PinvBackend(floor=0.01)._apply(J, v)
+    assert literal[5] == pytest.approx(0.05 / 0.005)  # 10 rad/s from a 5 cm/s request
+    assert truncated[5] == 0.0  # dropped
+    np.testing.assert_allclose(truncated[:5], literal[:5])
+    assert np.linalg.norm(truncated) <= np.linalg.norm(v) / 0.01
+
+    robot = load_robot("mico2")
+    assert Planner(robot, PlannerConfig(pinv_cutoff=0.01), solver="pinv").backend.floor == 0.01
+    assert Planner(robot, PlannerConfig(), solver="pinv").backend.floor == PlannerConfig().pinv_cutoff == 1e-6
+    Planner(robot, PlannerConfig(pinv_cutoff=0.01), solver="dls")  # other backends ignore it

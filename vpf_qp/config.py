@@ -60,6 +60,15 @@ class PlannerConfig:
       rotation angle to the goal orientation (rad, rad, 1/s); top angular speed
       ``alpha_rot * theta_max`` (rad/s).
     * ``v_rep_max`` -- cap on the repulsive speed (m/s): Eq. 3 grows as 1/d^2 without bound.
+    * ``pinv_cutoff`` -- singular-value cut-off of the ``"pinv"`` backend (Eq. 4's SVD
+      pseudo-inverse), in the Jacobian's units (m/rad for translational rows): singular values
+      at or below it are dropped, a truncated SVD. The paper says only "SVD" and no threshold.
+      Default 1e-6: numerical rank only, the Moore-Penrose inverse as numpy's would give it,
+      so the pseudo-inverse's gain ``1/s`` reaches 1e6 near a singularity (the Mico2 of the
+      ``oscillation`` scenario passes one with ``s_min`` = 0.002 m/rad and gets 6-12 rad/s
+      kicks). 0.01 m/rad bounds the gain at 100 rad/m (a 0.05 m/s request asks at most
+      5 rad/s of one singular direction) and is what ``benchmarks/table1.py``'s "tsvd"
+      rows use; see docs/table1.md for what it changes. Has no effect on other backends.
 
     QP layer:
 
@@ -115,6 +124,7 @@ class PlannerConfig:
     theta_1: float = 0.4
     alpha_rot: float = 0.15
     v_rep_max: float = 0.5
+    pinv_cutoff: float = 1e-6
     # --- QP layer ---
     d_safe: float = 0.05
     d_influence: float = 0.20
@@ -145,7 +155,7 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         positive = (
-            "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max "
+            "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max pinv_cutoff "
             "d_influence damper_gain position_limit_gain slack_weight stagnation_ratio "
             "oscillation_hysteresis detour_a_max detour_j_max target_move_threshold detour_tracking_gain goal_tolerance goal_rot_tolerance"
         ).split()

@@ -243,7 +243,7 @@ class Planner:
         if not isinstance(self.config, PlannerConfig):
             raise InputError(f"config: expected a PlannerConfig, got {type(self.config).__name__}")
         self.solver = solver if solver is not None else solvers.default()
-        self.backend = solvers.get(self.solver)
+        self.backend = solvers.get(self.solver, **solvers.config_options(self.solver, self.config))
         self.field = field
         self.oscillation = oscillation
         nv = robot.nv
