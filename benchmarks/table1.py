@@ -2,10 +2,12 @@
 
 Rows (methods):
 
-1. ``trad/pinv``      -- traditional VPF, no oscillation handling, the paper's pseudo-inverse (Eq. 4);
-2. ``impr/pinv``      -- improved VPF, no oscillation handling, pseudo-inverse;
-3. ``impr+VT/pinv``   -- improved VPF with the virtual target (the paper's full method);
-4. ``impr+VT/QP``     -- improved VPF with the virtual target, resolved by the default QP backend.
+1. ``trad_pinv``     -- traditional VPF, no oscillation handling, the paper's pseudo-inverse (Eq. 4);
+2. ``impr_pinv``     -- improved VPF, no oscillation handling, pseudo-inverse;
+3. ``impr_vt_pinv``  -- improved VPF with the virtual target (the paper's full method);
+4-6. ``trad_tsvd``, ``impr_tsvd``, ``impr_vt_tsvd`` -- the same three with the pseudo-inverse
+   read as a truncated SVD (singular values <= ``TSVD_CUTOFF`` = 0.01 m/rad dropped);
+7. ``impr_vt_qp``    -- improved VPF with the virtual target, resolved by the default QP backend.
 
 Scenario sets: the paper's three built-in scenarios (``free``, ``oscillation``, ``human_arm``)
 each alone, run at their own dt, duration and parameter overrides (only the method is
@@ -35,12 +37,8 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime
 import math
 import multiprocessing
-import os
-import platform
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -49,14 +47,12 @@ from pathlib import Path
 import numpy as np
 
 from vpf_qp import metrics, scenarios, sim, solvers
+from vpf_qp.bench import environment
 from vpf_qp.config import PlannerConfig
-from vpf_qp.distance import capsule_distances
-from vpf_qp.errors import ConfigError
-from vpf_qp.geometry import pack_obstacles
 from vpf_qp.planner import Planner
 from vpf_qp.robots import load_robot
-from vpf_qp.scenarios import PathFrame, Scenario, from_mapping
-from vpf_qp.suites import _joint_pair, random_human_arm
+from vpf_qp.scenarios import Scenario
+from vpf_qp.suites import random_human_arm, random_sphere_block
 
 ROOT = Path(__file__).resolve().parent
 RESULTS = ROOT / "results"
@@ -64,17 +60,15 @@ ROBOTS = ("mico2", "jaco2", "panda", "ur5")
 BUILTIN = ("free", "oscillation", "human_arm")
 #: The paper's "safe distance" of Table 1: the outer radius of the repulsive field (m).
 PAPER_SAFE_DISTANCE = PlannerConfig().d_f
-#: Random static spheres: radius (m), position along the straight path (fraction of its
-#: length), largest lateral / vertical offset from the path (m).
-SPHERE_RADIUS = (0.04, 0.08)
-SPHERE_ALONG = (0.3, 0.7)
-SPHERE_OFFSET = 0.03
-#: Separate random stream for the sphere suite, so that sphere seed k and arm seed k differ.
-SPHERE_STREAM = 0x7AB1E1
-MAX_DRAWS = 5000
 DEFAULT_DT_ARM = 0.1
 DEFAULT_DT_SPHERE = 0.1
 DEFAULT_HORIZON = 25.0
+
+
+#: Singular-value cut-off (m/rad) of the "tsvd" rows: the pseudo-inverse of Eq. 4 read as a
+#: truncated SVD (``PlannerConfig.pinv_cutoff``; the gain 1/s is then at most 100 rad/m). The
+#: paper names no threshold; the "pinv" rows keep the default 1e-6, the literal inverse.
+TSVD_CUTOFF = 0.01
 
 
 @dataclass(frozen=True)
@@ -84,12 +78,21 @@ class Method:
     field: str
     oscillation: str
     solver: str  # "qp" means solvers.default()
+    overrides: tuple[tuple[str, float], ...] = ()  # PlannerConfig fields replaced for this method
 
 
+_TSVD = (("pinv_cutoff", TSVD_CUTOFF),)
 METHODS = (
     Method("trad_pinv", "traditional VPF, pinv", "traditional", "none", "pinv"),
     Method("impr_pinv", "improved VPF, pinv", "improved", "none", "pinv"),
     Method("impr_vt_pinv", "improved VPF + virtual target, pinv (paper)", "improved", "virtual_target", "pinv"),
+    Method("trad_tsvd", f"traditional VPF, pinv truncated at {TSVD_CUTOFF} m/rad", "traditional", "none", "pinv", _TSVD),
+    Method("impr_tsvd", f"improved VPF, pinv truncated at {TSVD_CUTOFF} m/rad", "improved", "none", "pinv", _TSVD),
+    Method(
+        "impr_vt_tsvd",
+        f"improved VPF + virtual target, pinv truncated at {TSVD_CUTOFF} m/rad (paper, truncated SVD)",
+        "improved", "virtual_target", "pinv", _TSVD,
+    ),
     Method("impr_vt_qp", "improved VPF + virtual target, QP (ours)", "improved", "virtual_target", "qp"),
 )
 
@@ -98,51 +101,9 @@ METHODS = (
 # The random static-sphere suite
 
 
-def _arm_clearance(robot, q, scenario: Scenario) -> float:
-    """Smallest surface distance (m) of the whole arm at ``q`` to the scenario's obstacles at t = 0."""
-    robot.update(np.asarray(q, dtype=float))
-    A, B, R = robot.capsule_segments()
-    return float(capsule_distances(A, B, R, pack_obstacles(scenario.obstacles_at(0.0))).distance.min())
-
-
 def random_sphere(robot, seed: int, *, dt: float = DEFAULT_DT_SPHERE, horizon: float = DEFAULT_HORIZON) -> Scenario:
-    """A random reach with a static sphere blocking the straight end-effector path.
-
-    Start and goal from :func:`vpf_qp.suites._joint_pair`; a sphere of radius 0.04-0.08 m,
-    centred at 30-70 % of the straight path and up to 3 cm beside / above / below it. Draws in
-    which the arm at the start or at the goal is closer than ``d_safe`` to the sphere are redrawn
-    (such a run would breach the safety distance before or after any control). With paths of
-    0.15-0.6 m a sphere there is always within ``d_f`` of the arm at the start or the goal, so a
-    stricter rule (start and goal outside the field) accepts no draw at all: the arm typically
-    starts or ends inside the repulsive field.
-    """
-    rng = np.random.default_rng([SPHERE_STREAM, seed])
-    config = PlannerConfig()
-    for _ in range(MAX_DRAWS):
-        start, goal = _joint_pair(robot, rng)
-        path = PathFrame.between(robot.ee_position(start), robot.ee_position(goal))
-        radius = float(rng.uniform(*SPHERE_RADIUS))
-        centre = [
-            float(rng.uniform(*SPHERE_ALONG) * path.length),
-            float(rng.uniform(-SPHERE_OFFSET, SPHERE_OFFSET)),
-            float(rng.uniform(-SPHERE_OFFSET, SPHERE_OFFSET)),
-        ]
-        mapping = {
-            "description": f"random static sphere on the straight path, seed {seed}",
-            "robot": robot.name,
-            "units": "rad",
-            "start": start.tolist(),
-            "goal": {"q": goal.tolist()},
-            "duration": horizon,
-            "dt": dt,
-            "obstacles": [{"type": "sphere", "frame": "path", "radius": radius, "center": centre}],
-        }
-        scenario = from_mapping(
-            mapping, source=f"<table1 random_sphere seed={seed}>", name=f"sphere_{robot.name}_{seed}", robot=robot
-        )
-        if min(_arm_clearance(robot, start, scenario), _arm_clearance(robot, goal, scenario)) >= config.d_safe:
-            return scenario
-    raise ConfigError(f"table1: no sphere placement for {robot.name} in {MAX_DRAWS} draws (seed {seed})")
+    """The sphere half of the random suite: :func:`vpf_qp.suites.random_sphere_block` run for ``horizon`` s."""
+    return random_sphere_block(robot, seed, dt=dt, duration=horizon)
 
 
 # --------------------------------------------------------------------------------------------
@@ -205,7 +166,8 @@ def run_task(task: tuple, methods: tuple[Method, ...] = METHODS) -> list[dict]:
     records = []
     for method in methods:
         solver = solvers.default() if method.solver == "qp" else method.solver
-        timed = _TimedPlanner(Planner(robot, config, solver=solver, field=method.field, oscillation=method.oscillation))
+        method_config = config.replace(**dict(method.overrides)) if method.overrides else config
+        timed = _TimedPlanner(Planner(robot, method_config, solver=solver, field=method.field, oscillation=method.oscillation))
         record = {"kind": kind, "robot": scenario.robot, "seed": seed, "scenario": scenario.name, "method": method.key, "solver": solver}
         t0 = time.perf_counter()
         try:
@@ -353,35 +315,6 @@ def markdown_table(rows: list[dict], columns) -> str:
     return "\n".join(lines)
 
 
-def environment() -> dict:
-    import pinocchio
-
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "vpf_qp", "solvers", "robots"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        commit = commit + (" + uncommitted package changes" if dirty else "")
-    except OSError:
-        commit = "?"
-    return {
-        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "machine": f"{cpu}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}",
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pinocchio.__version__,
-        "qp": solvers.default(),
-        "commit": commit,
-    }
-
-
 # --------------------------------------------------------------------------------------------
 # Command line
 
@@ -459,8 +392,8 @@ def main(argv=None) -> int:
     text = f"""# Table 1, measured
 
 * date: {env['date']}
-* machine: {env['machine']}
-* Python {env['python']}, numpy {env['numpy']}, pinocchio {env['pinocchio']}; QP backend `{env['qp']}`
+* machine: {env['machine']}; load average (1, 5, 15 min) at the end {env['load average (1, 5, 15 min)']}
+* Python {env['python']}; {env['versions']}; QP backend `{env['default QP']}`
 * code: {env['commit']}
 * command: `python benchmarks/table1.py {' '.join(argv if argv is not None else sys.argv[1:])}`
 * random suite: {per_robot} scenarios per robot ({(per_robot + 1) // 2} static spheres, {per_robot // 2} human arms), robots {', '.join(robots)}, seeds {args.seed}..{args.seed + (per_robot + 1) // 2 - 1}, dt = {args.dt_sphere} s (spheres) / {args.dt_arm} s (human arms), horizon {args.horizon} s; built-ins at their own dt and duration

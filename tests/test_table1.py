@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vpf_qp import suites
 from vpf_qp.config import PlannerConfig
 from vpf_qp.robots import load_robot
 
@@ -35,16 +36,25 @@ def test_random_sphere_is_seeded_and_blocks_the_path(table1):
     (sphere,) = a.obstacles_at(0.0)
     (same,) = b.obstacles_at(0.0)
     np.testing.assert_array_equal(sphere.center, same.center)
-    assert table1.SPHERE_RADIUS[0] <= sphere.radius <= table1.SPHERE_RADIUS[1]
+    assert suites.SPHERE_RADIUS[0] <= sphere.radius <= suites.SPHERE_RADIUS[1]
     # on or within a few cm of the straight path, at 30-70 % of its length
-    assert a.path.distance(sphere.center) <= math.sqrt(2) * table1.SPHERE_OFFSET + 1e-9
+    assert a.path.distance(sphere.center) <= math.sqrt(2) * suites.SPHERE_OFFSET + 1e-9
     along = float((np.asarray(sphere.center) - a.path.origin) @ a.path.axes[0]) / a.path.length
-    assert table1.SPHERE_ALONG[0] - 1e-9 <= along <= table1.SPHERE_ALONG[1] + 1e-9
+    assert suites.SPHERE_ALONG[0] - 1e-9 <= along <= suites.SPHERE_ALONG[1] + 1e-9
     # neither the start nor the goal configuration breaches the safety distance
     d_safe = PlannerConfig().d_safe
-    assert table1._arm_clearance(robot, a.q_start, a) >= d_safe
-    assert table1._arm_clearance(robot, a.goal, a) >= d_safe
+    assert suites.arm_clearance(robot, a.q_start, a) >= d_safe
+    assert suites.arm_clearance(robot, a.goal, a) >= d_safe
     assert not np.array_equal(table1.random_sphere(robot, 4).q_start, a.q_start)
+    assert a.duration == table1.DEFAULT_HORIZON  # the suite's one horizon, not a per-path duration
+
+
+def test_truncated_pinv_rows_differ_from_the_literal_ones_only_in_the_cutoff(table1):
+    by_key = {m.key: m for m in table1.METHODS}
+    for base in ("trad", "impr", "impr_vt"):
+        literal, truncated = by_key[f"{base}_pinv"], by_key[f"{base}_tsvd"]
+        assert (literal.field, literal.oscillation, literal.solver) == (truncated.field, truncated.oscillation, truncated.solver)
+        assert literal.overrides == () and dict(truncated.overrides) == {"pinv_cutoff": table1.TSVD_CUTOFF}
 
 
 def test_small_table_end_to_end(table1, tmp_path):
@@ -56,7 +66,8 @@ def test_small_table_end_to_end(table1, tmp_path):
     ]
     assert table1.main(argv) == 0
     text = (tmp_path / "table1.md").read_text()
-    assert "pinocchio" in text and "numpy" in text and "Python" in text
+    # The header is vpf_qp.bench.environment(): versions by distribution name ("pin" is pinocchio's).
+    assert "numpy " in text and "pin " in text and "Python" in text and "load average" in text
     for method in table1.METHODS:
         assert method.key in text
     with open(tmp_path / "table1.csv") as f:
