@@ -43,6 +43,7 @@ def test_distance_without_obstacles(tmp_path):
 
 def test_comparison_and_all_figures(trajectory, tmp_path):
     _check(plots.comparison({"a": trajectory, "b": trajectory}, tmp_path / "cmp"), tmp_path / "cmp")
+    _check(plots.field_comparison({"a": trajectory, "b": trajectory}, tmp_path / "fc"), tmp_path / "fc")
     paths = plots.figures(trajectory, tmp_path, prefix="run_")
     assert len(paths) == 10 and all(p.stat().st_size > 0 for p in paths)
     assert {p.suffix for p in paths} == {".png", ".svg"}

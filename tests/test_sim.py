@@ -97,6 +97,25 @@ def test_figure9_oscillation_disappears_through_a_truncated_pinv():
     assert literal.field_reentries >= 2 and literal.arrived
 
 
+def test_virtual_target_cures_the_traditional_fields_boundary_chatter():
+    """Through the truncated pinv the traditional field rides the field's edge on the
+    `oscillation` scenario (exits of 0-4 mm beyond d_f, 11 re-entries): the paper's local
+    oscillation. The monitor's default 2 cm hysteresis never sees it leave; with a 1 mm
+    hysteresis the virtual target starts one detour that leads the hand out of the field and
+    to G, and the re-entries and approach reversals drop while the arm arrives sooner."""
+    tr0, without = run_with("oscillation", "traditional", "none", pinv_cutoff=0.01)
+    tr1, default = run_with("oscillation", "traditional", "virtual_target", pinv_cutoff=0.01)
+    assert not np.any(tr1.mode == "detour")  # 2 cm: no exit is deep enough to count
+    tr, m = run_with("oscillation", "traditional", "virtual_target", pinv_cutoff=0.01, oscillation_hysteresis=0.001)
+    print("\ntraditional, tsvd:", without.as_dict(), "\n  + VT (1 mm):", m.as_dict())
+    detour = tr.mode == "detour"
+    assert detour.any() and m.arrived and m.collisions == 0
+    assert tr.min_distance[detour].max() > 0.15 + 0.05  # out of the field, beyond r_s
+    assert m.field_reentries <= without.field_reentries / 2
+    assert m.approach_reversals < without.approach_reversals / 2
+    assert m.time_to_goal < without.time_to_goal
+
+
 def test_human_arm_runs_to_completion():
     sc, tr, m = run("human_arm")
     print("\nhuman_arm (scenario options):", sc.planner_options, m.as_dict())

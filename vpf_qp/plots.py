@@ -11,6 +11,8 @@ no global backend switch), so the module is safe in headless processes and in no
 * :func:`path_3d` -- end-effector path, obstacles at a few instants, virtual targets
   (Figures 7a, 9a, 14);
 * :func:`comparison` -- distance and speed of several runs overlaid;
+* :func:`field_comparison` -- distance, repulsion on/off and joint speed of several runs
+  (Figure 9, with and without the virtual target);
 * :func:`figures` -- the five single-run figures at once.
 
 The detour of the oscillation handler (rows where ``mode == "detour"``) is shaded on the time
@@ -242,6 +244,38 @@ def comparison(
     ax_v.set_xlabel("time (s)")
     first = next(iter(trajectories.values()))
     ax_d.set_title(f"Comparison: {first.scenario} on {first.robot}")
+    return _save(fig, stem)
+
+
+def field_comparison(
+    trajectories: Mapping[str, Trajectory], stem: str | Path, config: PlannerConfig | None = None
+) -> Paths:
+    """Figure 9 as time series, several runs overlaid (one colour per label): the distance to
+    the nearest obstacle (m, with d_safe, d_s, d_f), when the repulsion acts (one band per run:
+    each re-entry into the field is a new band; a black bar marks the detour), and the joint speed ``|dq|`` (rad/s, log
+    scale, so that a pseudo-inverse's singular kick shows beside a smooth run)."""
+    config = config if config is not None else PlannerConfig()
+    fig, (ax_d, ax_r, ax_q) = _figure(rows=3, height=2.8)
+    labels = list(trajectories)
+    for k, (label, tr) in enumerate(trajectories.items()):
+        color = f"C{k}"
+        _plot_distance(ax_d, tr, lw=1.3, color=color, label=label)
+        level = len(labels) - 1 - k  # first run on top
+        ax_r.fill_between(tr.t, level + 0.1, level + 0.9, where=tr.repulsion_active.astype(bool), step="post",
+                          color=color, lw=0)
+        for start, stop in _runs(tr.mode == "detour"):
+            ax_r.plot([tr.t[start], tr.t[stop - 1] + tr.dt], [level + 0.5] * 2, color="k", lw=2.5)
+        ax_q.semilogy(tr.t, np.maximum(np.linalg.norm(tr.dq, axis=1), 1e-4), lw=1.1, color=color, label=label)
+    _thresholds(ax_d, config)
+    ax_r.set_yticks(np.arange(len(labels)) + 0.5, labels[::-1], fontsize="small")
+    ax_r.set_ylim(0.0, len(labels))
+    for ax, ylabel in ((ax_d, "distance to nearest obstacle (m)"), (ax_r, "repulsion acting"), (ax_q, "|dq| (rad/s)")):
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    ax_d.legend(loc="best", fontsize="small")
+    ax_q.set_xlabel("time (s)")
+    first = next(iter(trajectories.values()))
+    ax_d.set_title(f"Field entries and joint speed: {first.scenario} on {first.robot} (black bar: detour)")
     return _save(fig, stem)
 
 
