@@ -237,13 +237,21 @@ def comparison(
         _plot_distance(ax_d, tr, lw=1.3, label=label)
         ax_v.plot(tr.t, np.linalg.norm(tr.ee_velocity, axis=1), lw=1.3, label=label)
     _thresholds(ax_d, config)
-    for ax, ylabel in ((ax_d, "distance to nearest obstacle (m)"), (ax_v, "end-effector speed (m/s)")):
+    labelled = [(ax_d, "distance to nearest obstacle (m)"), (ax_v, "end-effector speed (m/s)")]
+    return _finish_overlay(fig, labelled, [ax_d, ax_v], trajectories, "Comparison", stem)
+
+
+def _finish_overlay(fig: Figure, labelled: list, legends: list, trajectories: Mapping[str, Trajectory], what: str, stem) -> Paths:
+    """Y labels and grid of stacked overlay plots (``labelled``: (axes, label) pairs, top
+    first), legends on ``legends``, the time label, a title naming the first run; saved."""
+    for ax, ylabel in labelled:
         ax.set_ylabel(ylabel)
         ax.grid(True, alpha=0.3)
+    for ax in legends:
         ax.legend(loc="best", fontsize="small")
-    ax_v.set_xlabel("time (s)")
+    labelled[-1][0].set_xlabel("time (s)")
     first = next(iter(trajectories.values()))
-    ax_d.set_title(f"Comparison: {first.scenario} on {first.robot}")
+    labelled[0][0].set_title(f"{what}: {first.scenario} on {first.robot}")
     return _save(fig, stem)
 
 
@@ -269,14 +277,8 @@ def field_comparison(
     _thresholds(ax_d, config)
     ax_r.set_yticks(np.arange(len(labels)) + 0.5, labels[::-1], fontsize="small")
     ax_r.set_ylim(0.0, len(labels))
-    for ax, ylabel in ((ax_d, "distance to nearest obstacle (m)"), (ax_r, "repulsion acting"), (ax_q, "|dq| (rad/s)")):
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-    ax_d.legend(loc="best", fontsize="small")
-    ax_q.set_xlabel("time (s)")
-    first = next(iter(trajectories.values()))
-    ax_d.set_title(f"Field entries and joint speed: {first.scenario} on {first.robot} (black bar: detour)")
-    return _save(fig, stem)
+    labelled = [(ax_d, "distance to nearest obstacle (m)"), (ax_r, "repulsion acting"), (ax_q, "|dq| (rad/s)")]
+    return _finish_overlay(fig, labelled, [ax_d], trajectories, "Field entries and joint speed (black bar: detour)", stem)
 
 
 def figures(
