@@ -29,6 +29,7 @@ the machine do not inflate.
     python benchmarks/table1.py [--per-robot 100] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--builtins free,oscillation,human_arm]
                                 [--dt-sphere 0.1] [--dt-arm 0.1] [--horizon 25] [--jobs 2] [--quick] [--runs-csv PATH]
+                                [--set NAME=VALUE ...]
 
 writes ``benchmarks/results/table1.md`` and ``benchmarks/results/table1.csv``.
 """
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import math
 import multiprocessing
 import sys
@@ -157,8 +159,10 @@ def build_scenario(task: tuple) -> tuple[Scenario, float | None, float | None]:
     raise ValueError(kind)
 
 
-def run_task(task: tuple, methods: tuple[Method, ...] = METHODS) -> list[dict]:
-    """Every method on one scenario: one record per method (metrics, stop reason, step times)."""
+def run_task(task: tuple, methods: tuple[Method, ...] = METHODS, overrides: tuple[tuple[str, float], ...] = ()) -> list[dict]:
+    """Every method on one scenario: one record per method (metrics, stop reason, step times).
+    ``overrides`` replace ``PlannerConfig`` fields for every method (``--set``), before the
+    method's own."""
     kind, robot_name, seed, _, _ = task
     scenario, dt, duration = build_scenario(task)
     robot = _robot(scenario.robot)
@@ -166,7 +170,8 @@ def run_task(task: tuple, methods: tuple[Method, ...] = METHODS) -> list[dict]:
     records = []
     for method in methods:
         solver = solvers.default() if method.solver == "qp" else method.solver
-        method_config = config.replace(**dict(method.overrides)) if method.overrides else config
+        changes = {**dict(overrides), **dict(method.overrides)}
+        method_config = config.replace(**changes) if changes else config
         timed = _TimedPlanner(Planner(robot, method_config, solver=solver, field=method.field, oscillation=method.oscillation))
         record = {"kind": kind, "robot": scenario.robot, "seed": seed, "scenario": scenario.name, "method": method.key, "solver": solver}
         t0 = time.perf_counter()
@@ -349,8 +354,16 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="6 random scenarios per robot, for a look")
     parser.add_argument("--out", type=Path, default=RESULTS, help="directory of table1.md and table1.csv")
     parser.add_argument("--runs-csv", type=Path, default=None, help="also write one row per run here")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                        help="replace a numeric PlannerConfig field for every method, e.g. oscillation_hysteresis=0.001")
     args = parser.parse_args(argv)
     per_robot = 6 if args.quick else args.per_robot
+    overrides = []
+    for item in args.set:
+        name, _, value = item.partition("=")
+        overrides.append((name.strip(), float(value)))
+    PlannerConfig().replace(**dict(overrides))  # refuse an unknown field or bad value before any run
+    overrides = tuple(overrides)
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     builtin = [b.strip() for b in args.builtins.split(",") if b.strip()]
     tasks = tasks_for(robots, per_robot, args.seed, args.dt_sphere, args.dt_arm, args.horizon, builtin)
@@ -360,13 +373,13 @@ def main(argv=None) -> int:
     records: list[dict] = []
     if args.jobs > 1:
         with multiprocessing.get_context("fork").Pool(args.jobs) as pool:
-            for i, result in enumerate(pool.imap_unordered(run_task, tasks, chunksize=1), 1):
+            for i, result in enumerate(pool.imap_unordered(functools.partial(run_task, overrides=overrides), tasks, chunksize=1), 1):
                 records += result
                 if i % 20 == 0 or i == len(tasks):
                     print(f"  {i}/{len(tasks)} scenarios, {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
     else:
         for i, task in enumerate(tasks, 1):
-            records += run_task(task)
+            records += run_task(task, overrides=overrides)
             if i % 20 == 0 or i == len(tasks):
                 print(f"  {i}/{len(tasks)} scenarios, {time.perf_counter() - start:.0f} s", file=sys.stderr, flush=True)
     wall = time.perf_counter() - start

@@ -63,10 +63,12 @@ def test_small_table_end_to_end(table1, tmp_path):
         "--per-robot", "2", "--robots", "panda", "--seed", "1", "--horizon", "6",
         "--jobs", "1", "--out", str(tmp_path), "--runs-csv", str(runs),
         "--builtins", "oscillation",  # the shortest built-in: keeps the test well under a minute
+        "--set", "oscillation_hysteresis=0.001",  # the --set path, on every method
     ]
     assert table1.main(argv) == 0
     text = (tmp_path / "table1.md").read_text()
     # The header is vpf_qp.bench.environment(): versions by distribution name ("pin" is pinocchio's).
+    assert "--set oscillation_hysteresis=0.001" in text  # the command is in the header
     assert "numpy " in text and "pin " in text and "Python" in text and "load average" in text
     for method in table1.METHODS:
         assert method.key in text
@@ -83,3 +85,10 @@ def test_small_table_end_to_end(table1, tmp_path):
         per_run = list(csv.DictReader(f))
     assert len(per_run) == (1 + 2) * len(table1.METHODS)
     assert all(r["error"] == "" for r in per_run), [r["error"] for r in per_run if r["error"]]
+
+
+def test_set_refuses_an_unknown_field_before_running(table1, tmp_path):
+    from vpf_qp.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="no_such_field"):
+        table1.main(["--set", "no_such_field=1", "--out", str(tmp_path), "--per-robot", "0", "--builtins", ""])
