@@ -91,7 +91,11 @@ class PlannerConfig:
     * ``oscillation_hysteresis`` -- how far beyond ``d_f`` (m) the arm must get to count as
       having left the field, so that grazing its edge is not an oscillation. 2 cm: the noise
       of a skeleton tracker's joint positions (1-2 cm for a Kinect), which would otherwise make
-      every pass along the field's edge look like an oscillation.
+      every pass along the field's edge look like an oscillation. The paper's own test has no
+      hysteresis, and 2 cm also hides the traditional field's chatter on noise-free
+      obstacles (exits of 0-4 mm on the ``oscillation`` scenario; 1 mm lets the virtual target
+      cure it, see docs/table1.md): for geometric obstacles a few millimetres is the paper's
+      reading, for a tracked person the tracker's noise.
     * ``stagnation_ratio``, ``stagnation_steps`` -- the arm is stuck in a local minimum when,
       over this many consecutive steps inside the field and away from the goal, it has come
       closer to the goal at less than this fraction of the speed the attraction asked for.
