@@ -1,7 +1,8 @@
-"""QP backends compared in closed loop, in the manner of qpbenchmark, on seeded random human-arm reaches.
+"""QP backends compared in closed loop, in the manner of qpbenchmark, on the seeded random suites.
 
-Every installed QP backend drives the same runs: :func:`vpf_qp.suites.random_human_arm` for
-each robot and seed, simulated by :func:`vpf_qp.sim.simulate` with the improved fields and the
+Every installed QP backend drives the same runs: :func:`vpf_qp.suites.random_human_arm` (a
+moving human arm) and :func:`vpf_qp.suites.random_sphere_block` (a static sphere on the
+straight path, Table 1's suite) for each robot and seed (``--suites``), simulated by :func:`vpf_qp.sim.simulate` with the improved fields and the
 virtual target (the planner's full method), through :mod:`vpf_qp.sweep`. Per backend:
 
 * success rate: runs that arrived without ever coming closer than d_safe;
@@ -16,7 +17,7 @@ virtual target (the planner's full method), through :mod:`vpf_qp.sweep`. Per bac
   dominates). Every run counts: the planner commands something at every step, a fallback
   included, so there is no failed run to penalise.
 
-    python benchmarks/solver_comparison.py [--per-robot 4] [--robots mico2,jaco2,panda,ur5] [--seed 0]
+    python benchmarks/solver_comparison.py [--per-robot 4] [--robots mico2,jaco2,panda,ur5] [--suites ...] [--seed 0]
                                            [--horizon 25] [--solvers osqp,daqp] [--executor dask|serial]
                                            [--scheduler tcp://host:8786] [--workers 2]
 
@@ -47,6 +48,9 @@ from vpf_qp import bench, solvers, sweep  # noqa: E402
 RESULTS = Path(__file__).resolve().parent / "results"
 SHIFT = 10e-6  # s, of the shifted geometric mean
 PLANNER = {"field": "improved", "oscillation": "virtual_target"}
+#: The random suites of the earlier issues: a moving human arm (the closed-loop tests, the
+#: safety suite's reaches) and a static sphere on the straight path (Table 1).
+SUITES = ("random_human_arm", "random_sphere_block")
 COLUMNS = (
     ("solver", "backend"), ("runs", "runs"), ("success_rate", "success"), ("arrived_rate", "arrived"),
     ("below_safe_runs", "runs below d_safe"), ("max_primal_residual", "max primal residual"),
@@ -106,6 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-robot", type=int, default=4, help="random human-arm reaches per robot")
     parser.add_argument("--robots", default=",".join(bench.ROBOTS))
+    parser.add_argument("--suites", default=",".join(SUITES), help=f"scenario generators of vpf_qp.sweep (default: {','.join(SUITES)})")
     parser.add_argument("--seed", type=int, default=0, help="first seed")
     parser.add_argument("--horizon", type=float, default=None,
                         help="duration of every run (s; default: the scenario's own, which is often too short to arrive)")
@@ -114,8 +119,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
     names = args.solvers.split(",") if args.solvers else [n for n in solvers.available() if solvers.get(n).kind == "qp"]
-    tasks = [sweep.Task(robot, args.seed + i, planner={**PLANNER, "solver": name}, duration=args.horizon)
-             for robot in args.robots.split(",") for i in range(args.per_robot) for name in names]
+    suites = args.suites.split(",")
+    unknown = [g for g in suites if g not in sweep.GENERATORS]
+    if unknown:
+        parser.error(f"unknown suites {unknown}; expected some of {list(sweep.GENERATORS)}")
+    tasks = [sweep.Task(robot, args.seed + i, generator, planner={**PLANNER, "solver": name}, duration=args.horizon)
+             for generator in suites for robot in args.robots.split(",") for i in range(args.per_robot) for name in names]
     env = bench.environment()
     rows = sweep.run(tasks, **sweep.executor_options(args))
     env["load average at the end"] = bench.environment()["load average (1, 5, 15 min)"]
@@ -123,8 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     best = min(r["sgm_s"] for r in table)
     table = sorted(({**r, "sgm_relative": r["sgm_s"] / best} for r in table), key=lambda r: r["sgm_relative"])
     horizon = "the scenario's own" if args.horizon is None else f"{args.horizon:g} s"
-    intro = (f"{len(tasks) // len(names)} runs per backend: random_human_arm seeds {args.seed}-{args.seed + args.per_robot - 1} "
-             f"on {args.robots}, dt = scenario's (0.02 s), "
+    intro = (f"{len(tasks) // len(names)} runs per backend: {', '.join(suites)} seeds {args.seed}-{args.seed + args.per_robot - 1} "
+             f"on {args.robots}, dt = the scenario's (0.02 s for the human arm, 0.1 s for the sphere), "
              f"horizon {horizon}, improved fields + virtual target; executor {args.executor}. "
              f"Success: arrived and min distance >= d_safe. Shifted geometric mean of the runs' mean step "
              f"times, shift {SHIFT * 1e6:g} µs, over the best backend's.\n\n")

@@ -31,10 +31,10 @@ from . import metrics, sim
 from .errors import InputError, UnknownNameError
 from .planner import Planner
 from .robots import load_robot
-from .suites import random_human_arm
+from .suites import random_human_arm, random_sphere_block
 
 #: Scenario generators a task may name: ``generator(robot, seed, **scenario_args) -> Scenario``.
-GENERATORS: dict[str, Callable] = {"random_human_arm": random_human_arm}
+GENERATORS: dict[str, Callable] = {"random_human_arm": random_human_arm, "random_sphere_block": random_sphere_block}
 #: Row fields that depend on the machine and its load, not on the task.
 TIMING_KEYS = ("step_times", "cpu_times", "solve_times", "wall")
 
