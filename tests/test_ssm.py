@@ -53,7 +53,7 @@ def test_protective_distance_grows_with_each_speed_and_the_reaction_time(config)
     grid = np.linspace(0.0, 2.0, 9)
     by_vh = [protective_distance(v, 0.3, config, 2.0) for v in grid]
     by_vr = [protective_distance(1.6, v, config, 2.0) for v in grid]
-    by_tr = [protective_distance(1.6, 0.3, dataclasses.replace(config, T_r=t), 2.0) for t in grid / 4]
+    by_tr = [protective_distance(1.6, 0.3, dataclasses.replace(config, T_r=t, T_cycle=0.0), 2.0) for t in grid / 4]
     by_a = [protective_distance(1.6, 0.3, config, a) for a in (0.5, 1.0, 2.0, 4.0)]
     for values in (by_vh, by_vr, by_tr):
         assert np.all(np.diff(values) > 0)
@@ -205,3 +205,57 @@ def test_controlled_stop_reaches_rest_and_validates():
         point_braking(np.ones((3, 2)), np.ones(3), 2.0)
     with pytest.raises(InputError, match="J_point"):
         point_braking(np.ones((6, 2)), np.ones(2), 2.0)
+
+
+# ---------------------------------------------------------------------- the control period
+def test_the_reaction_time_counts_the_actual_control_period():
+    from vpf_qp.ssm import for_period, reaction_time
+
+    c = SsmConfig()
+    assert c.T_cycle == 0.01
+    assert reaction_time(c, 0.01) == pytest.approx(0.22)
+    assert reaction_time(c, 0.02) == pytest.approx(0.23)  # a 50 Hz command is held twice as long
+    assert reaction_time(c, 0.001) == pytest.approx(0.211)
+    at_50 = for_period(c, 0.02)
+    assert (at_50.T_r, at_50.T_cycle) == (pytest.approx(0.23), 0.02)
+    assert for_period(at_50, 0.02) is at_50 and for_period(c, 0.01) is c  # idempotent
+    # S_p of a robot at rest grows by v_h times the longer hold.
+    assert protective_distance(2.0, 0.0, at_50, math.inf) - protective_distance(2.0, 0.0, c, math.inf) == pytest.approx(0.02)
+    with pytest.raises(InputError, match="dt"):
+        reaction_time(c, 0.0)
+
+
+def test_a_cycle_longer_than_the_reaction_time_is_refused():
+    with pytest.raises(ConfigError, match="T_cycle"):
+        SsmConfig(T_r=0.005)
+    with pytest.raises(ConfigError, match="T_cycle"):
+        SsmConfig(T_cycle=-0.01)
+
+
+def test_the_planner_uses_its_own_period_in_the_protective_distance():
+    import vpf_qp
+    from vpf_qp.robots import load_robot
+
+    robot = load_robot("mico2")
+    q = robot.q_home.copy()
+    p = robot.ee_position(q)
+    # A person held still 0.8 m beside the end effector: the arm is at rest, so S_p = v_h T_r + Z_d + Z_r.
+    base = p + np.array([0.0, 0.8, 0.0])
+    person = vpf_qp.HumanArm(shoulder=base + [0.3, 0.2, 0.2], elbow=base + [0.15, 0.1, 0.0], wrist=base, hand=base + [-0.08, 0.0, 0.0])
+    for dt, T_r in ((0.01, 0.22), (0.02, 0.23), (0.004, 0.214)):
+        info = vpf_qp.Planner(robot, ssm=SsmConfig()).step(q, q, [person], dt).info
+        v_h = human_speed(info.separation, SsmConfig())
+        assert info.protective_distance == pytest.approx(v_h * T_r + 0.05 + 0.01), dt
+
+
+def test_a_reaction_time_shorter_than_the_tracker_timeout_is_refused():
+    import vpf_qp
+    from vpf_qp.robots import load_robot
+    from vpf_qp.tracking import SkeletonTracker, TrackerConfig
+
+    robot = load_robot("mico2")
+    with pytest.raises(ConfigError, match="timeout"):
+        vpf_qp.Planner(robot, tracker=SkeletonTracker(TrackerConfig(timeout=0.3)), ssm=SsmConfig())
+    with pytest.raises(ConfigError, match="timeout"):
+        vpf_qp.Planner(robot, tracker=SkeletonTracker(), ssm=SsmConfig(T_r=0.15))
+    vpf_qp.Planner(robot, tracker=SkeletonTracker(TrackerConfig(timeout=0.3)), ssm=SsmConfig(T_r=0.32))

@@ -32,7 +32,7 @@ from .limits import (
     intersect_by_priority,
 )
 from .oscillation import OscillationMonitor
-from .ssm import SsmConfig, point_braking, speed_scale
+from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
 from .tracking import SkeletonTracker
 from .validation import as_finite_array, as_time
 from .virtual_target import VirtualTarget, moved_enough, obstacle_centre_for, virtual_target
@@ -236,6 +236,8 @@ class Planner:
             raise InputError(f"tracker: expected a vpf_qp.tracking.SkeletonTracker, got {type(tracker).__name__}")
         if ssm is not None and not isinstance(ssm, SsmConfig):
             raise InputError(f"ssm: expected a vpf_qp.ssm.SsmConfig, got {type(ssm).__name__}")
+        if ssm is not None and tracker is not None:
+            check_timeout(ssm, tracker.config.timeout)
         self.tracker = tracker
         self.ssm = ssm
         self.robot = robot
@@ -324,7 +326,7 @@ class Planner:
         v_att, omega_att = self._attraction(pose, goal, mode)
         if mode == "detour":
             v_att = self._detour_velocity(p_ee)
-        separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set)
+        separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set, dt)
         if ssm_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
             v_att = v_att * ssm_scale
             omega_att = None if omega_att is None else omega_att * ssm_scale
@@ -409,12 +411,13 @@ class Planner:
             faults.append("tracker_stale")
         return tuple(faults)
 
-    def _separation_monitoring(self, distances, obstacles, obstacle_set) -> tuple[float | None, float | None, float]:
+    def _separation_monitoring(self, distances, obstacles, obstacle_set, dt) -> tuple[float | None, float | None, float]:
         """ISO/TS 15066 speed and separation monitoring against the human arms among the obstacles.
 
         Returns the separation (m, robot to the nearest person), the protective separation
         distance S_p (m) and the scale (0..1) of the task speed that keeps the separation above
-        it, for the arm's point nearest to a person moving as it does now (``dq_prev``).
+        it, for the arm's point nearest to a person moving as it does now (``dq_prev``), with the
+        reaction time of a loop at ``dt`` (:func:`~vpf_qp.ssm.for_period`).
         (None, None, 1.0) without an SSM configuration or without a person in view.
         """
         if self.ssm is None or not len(obstacle_set):
@@ -427,7 +430,7 @@ class Planner:
         separation = float(d[link, row])
         jacobian = self.robot.point_jacobians(np.array([link]), distances.point_link[link, row][None])[0]
         v_r, a_stop = point_braking(jacobian, self._state.dq_prev, self.ddq_max, check=False)
-        scale, protective = speed_scale(separation, v_r, None, self.ssm, a_stop)
+        scale, protective = speed_scale(separation, v_r, None, for_period(self.ssm, dt), a_stop)
         return separation, protective, scale
 
     # ------------------------------------------------------------------ resolution

@@ -20,6 +20,8 @@ derivations and the sources of the defaults.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -44,7 +46,12 @@ class SsmConfig:
       the start of braking: the tracker's ``timeout`` of 0.2 s (the oldest data the planner acts
       on before it declares the tracker stale; sensor latency included) + one 100 Hz control
       cycle 0.01 s (the command being held) + 0.01 s for the robot driver to apply a new command.
-      Lower it only together with the tracker timeout.
+      Lower it only together with the tracker timeout. The control cycle in it is ``T_cycle``;
+      the planner replaces that with its actual period (:func:`for_period`).
+    * ``T_cycle`` (s, 0.01) -- the control period that ``T_r`` counts (one held command). A
+      loop at ``dt`` holds each command ``dt``, not 0.01 s: the planner's S_p uses the reaction
+      time ``T_r - T_cycle + dt`` (:func:`reaction_time`), so a 50 Hz loop gets 0.23 s without
+      anyone editing ``T_r``. Must not exceed ``T_r``.
     * ``T_s`` (s or None, None) -- stopping time. None: the stopping time of the constant
       deceleration that gives S_s, ``v_r / a_stop`` (exact for :func:`controlled_stop`); a
       number: a fixed, measured stopping time (ISO 10218-1 Annex B), used as is in S_h.
@@ -66,23 +73,56 @@ class SsmConfig:
     near_distance: float = 0.5
     T_r: float = 0.22
     T_s: float | None = None
+    T_cycle: float = 0.01
     C: float = 0.0
     Z_d: float = 0.05
     Z_r: float = 0.01
 
     def __post_init__(self) -> None:
-        names = ["v_h_far", "v_h_near", "near_distance", "T_r", "C", "Z_d", "Z_r"]
+        names = ["v_h_far", "v_h_near", "near_distance", "T_r", "T_cycle", "C", "Z_d", "Z_r"]
         if self.T_s is not None:
             names.append("T_s")
         for name in names:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
                 raise ConfigError(f"SsmConfig.{name}: expected a finite number >= 0, got {value!r}")
+        if self.T_cycle > self.T_r:
+            raise ConfigError(
+                f"SsmConfig: T_cycle ({self.T_cycle}) must not exceed T_r ({self.T_r}): T_r counts one control cycle"
+            )
         if self.v_h_near < self.v_h_far:
             raise ConfigError(
                 f"SsmConfig: v_h_near ({self.v_h_near}) must be at least v_h_far ({self.v_h_far}): "
                 "ISO 13855's near-range speed is the faster one"
             )
+
+
+def reaction_time(config: SsmConfig, dt: float) -> float:
+    """The reaction time (s) of a loop whose commands are held ``dt`` s: ``T_r`` with its
+    ``T_cycle`` replaced by ``dt``."""
+    _check_config(config)
+    return config.T_r - config.T_cycle + as_positive("dt", dt)
+
+
+@functools.lru_cache(maxsize=16)
+def for_period(config: SsmConfig, dt: float) -> SsmConfig:
+    """``config`` as it applies to a loop at period ``dt`` (s): ``T_r`` = :func:`reaction_time`,
+    ``T_cycle`` = ``dt`` (so applying it twice changes nothing). Cached: a control loop calls it
+    every step with the same two arguments."""
+    if dt == config.T_cycle:
+        return config
+    return dataclasses.replace(config, T_r=reaction_time(config, dt), T_cycle=float(dt))
+
+
+def check_timeout(config: SsmConfig, timeout: float) -> None:
+    """Refuse (:class:`ConfigError`) a ``T_r`` that does not cover a tracker ``timeout`` (s):
+    the planner acts on data up to ``timeout`` old, so the reaction time, less its control
+    cycle, must be at least that."""
+    if config.T_r - config.T_cycle < timeout - 1e-12:
+        raise ConfigError(
+            f"SsmConfig.T_r ({config.T_r}) less T_cycle ({config.T_cycle}) is below the tracker's timeout "
+            f"({timeout} s): S_p would assume fresher data than the planner acts on"
+        )
 
 
 def human_speed(separation: float, config: SsmConfig) -> float:
