@@ -68,6 +68,18 @@ class PlannerConfig:
     * ``damper_gain`` -- xi (m/s): allowed approach speed at ``d_influence``, falling linearly
       to zero at ``d_safe``.
     * ``ddq_max`` -- joint acceleration limits (rad/s^2), scalar or per joint.
+    * ``retreat_derate`` -- share [0, 1] of a pair's best-case retreat acceleration
+      ``sum_j |n^T J_j| ddq_max_j`` (m/s^2) that the braking-distance bound of
+      :class:`~vpf_qp.limits.LinkDistanceLimit` counts on: the closing speed of a pair must stay
+      below ``sqrt(2 a_r (d - d_safe))``, so a fast approaching obstacle makes the arm retreat
+      before ``d_influence``. 0.5: the best case has every joint at its limit for that one
+      point, while other rows, the velocity limits and the Jacobian turning during the retreat
+      take part of it. 0 turns the bound off (the damper alone, as before).
+    * ``predictive_reach`` -- surface distance (m) up to which pairs with a *moving* obstacle are
+      examined for that bound (static obstacles keep ``max(d_influence, d_f)``). 0.8 m: every
+      pair costs a closest-point Jacobian, and within 0.8 m of a person SSM has already slowed
+      the task (its S_p at 2 m/s is 0.5 m and more); a 2 m/s hand needs 0.4 s to cross it, in
+      which the bound has the arm retreating.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -120,6 +132,8 @@ class PlannerConfig:
     d_influence: float = 0.20
     damper_gain: float = 0.15
     ddq_max: float | tuple[float, ...] = 2.0
+    retreat_derate: float = 0.5
+    predictive_reach: float = 0.8
     position_limit_gain: float = 0.5
     w_position: float = 1.0
     w_orientation: float = 0.05
@@ -146,14 +160,14 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         positive = (
             "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max "
-            "d_influence damper_gain position_limit_gain slack_weight stagnation_ratio "
+            "d_influence predictive_reach damper_gain position_limit_gain slack_weight stagnation_ratio "
             "oscillation_hysteresis detour_a_max detour_j_max target_move_threshold detour_tracking_gain goal_tolerance goal_rot_tolerance"
         ).split()
         for name in positive:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "d_safe start_speed_floor w_position w_orientation w_repulsion w_damping w_smoothness w_posture".split()
+        non_negative = "d_safe retreat_derate start_speed_floor w_position w_orientation w_repulsion w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:
@@ -172,6 +186,7 @@ class PlannerConfig:
             (self.theta_1 < self.theta_max, f"theta_1 ({self.theta_1}) must be smaller than theta_max ({self.theta_max})"),
             (self.d_safe < self.d_influence, f"d_safe ({self.d_safe}) must be smaller than d_influence ({self.d_influence})"),
             (self.start_speed_floor < 1.0, f"start_speed_floor ({self.start_speed_floor}) must be below 1 (a fraction of the plateau speed)"),
+            (self.retreat_derate <= 1.0, f"retreat_derate ({self.retreat_derate}) must be in [0, 1]: a share of the retreat acceleration"),
             (self.position_limit_gain <= 1.0, f"position_limit_gain ({self.position_limit_gain}) must be in (0, 1]"),
             (self.attraction_split in ("euclidean", "l1"), f"attraction_split must be 'euclidean' or 'l1', got {self.attraction_split!r}"),
             (self.detour_profile in ("ruckig", "quintic"), f"detour_profile must be 'ruckig' or 'quintic', got {self.detour_profile!r}"),

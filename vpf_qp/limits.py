@@ -108,29 +108,120 @@ def intersect_by_priority(*bounds: Bounds) -> tuple[Bounds, np.ndarray]:
     return Bounds(lower, upper), relaxed
 
 
+def retreat_acceleration(rate_rows: np.ndarray, ddq_max: np.ndarray, derate: float) -> np.ndarray:
+    """(m,) acceleration (m/s^2) with which each pair's gap can be opened, derated.
+
+    ``rate_rows`` (m, nv) are the rows n^T J_p (m/s per rad/s) of the pairs' closest points;
+    ``ddq_max`` (nv,) the joint acceleration limits (rad/s^2). With every joint accelerating at
+    its limit in the sign of its entry the gap opens at ``sum_j |n^T J_j| ddq_max_j``; ``derate``
+    (0..1] keeps a share of that for the other rows, the task, the velocity limits and the
+    Jacobian turning during the retreat, none of which that best case accounts for.
+    """
+    return derate * (np.abs(rate_rows) @ ddq_max)
+
+
+def braking_speed(gap: np.ndarray, acceleration: np.ndarray, dt: float) -> np.ndarray:
+    """(m,) the largest closing speed (m/s) that can still be cancelled within ``gap`` (m).
+
+    A gap closing at ``v`` for one more held step of ``dt`` (s) and then opening with
+    ``acceleration`` (m/s^2) shrinks by ``v dt + v^2 / (2 a)``; the speed for which that equals
+    the gap is ``-a dt + sqrt((a dt)^2 + 2 a gap)`` (the bound :class:`JointPositionLimit` puts on
+    a joint nearing its limit). 0 for ``gap <= 0`` or ``a = 0``.
+    """
+    a_dt = acceleration * dt
+    return np.sqrt(a_dt * a_dt + 2.0 * acceleration * np.maximum(gap, 0.0)) - a_dt
+
+
 class LinkDistanceLimit:
-    """Velocity damper on every (link capsule, obstacle) pair closer than ``d_influence``.
+    """Velocity damper on every (link capsule, obstacle) pair closer than ``d_influence``, and a
+    braking-distance bound on the pairs a moving obstacle approaches.
 
     For a pair at surface distance ``d`` with unit normal ``n`` (from the obstacle towards the
     arm's closest point), that point's translational Jacobian ``J_p`` (3, nv) and the obstacle's
-    velocity ``v_obs`` at its closest point (m/s), the row is
+    velocity ``v_obs`` at its closest point (m/s), the damper row is
 
         n^T (J_p dq - v_obs) >= -xi (d - d_safe) / (d_influence - d_safe)
 
     i.e. the gap may close at most at ``xi`` m/s at ``d_influence`` and not at all at ``d_safe``;
     below ``d_safe`` it must open. As ``G dq <= h``: ``G = -n^T J_p``,
     ``h = xi (d - d_safe) / (d_influence - d_safe) - n^T v_obs``. Pairs beyond ``d_influence``
-    add no row.
+    add no damper row.
+
+    The damper alone waits for ``d_influence``: a hand at 2 m/s crosses its 0.15 m in 75 ms,
+    while an arm at rest needs far longer to get up to that retreat speed. With ``ddq_max``
+    (nv,) rad/s^2 and ``retreat_derate`` > 0 the row also bounds the closing speed by what the
+    arm can still cancel before ``d_safe`` (:func:`braking_speed`, with the pair's
+    :func:`retreat_acceleration` ``a_r``):
+
+        n^T (J_p dq - v_obs) >= -(-a_r dt + sqrt((a_r dt)^2 + 2 a_r (d - d_safe)))
+
+    i.e. with the obstacle's closing speed ``v_c = n^T v_obs`` and the retreat rate
+    ``r = n^T J_p dq``, ``v_c - r <= sqrt(2 a_r (d - d_safe))`` to first order. The row exists
+    wherever it could bind (:meth:`active`): inside ``d_influence``, and farther out where
+    ``v_c`` plus the most the arm can close the gap in the next step exceeds that speed, so an
+    approaching person starts the retreat as soon as its braking distance, not ``d_influence``,
+    is reached. Where both bounds apply the tighter one holds.
+
+    The braking bound can ask for more than the joints give (a person faster than the arm, or a
+    link near the base that hardly moves). Given the previous command ``dq_prev`` its demand is
+    then capped at what the arm can give: the retreat rate must grow by no more than the best
+    one-step increase ``sum_j |n^T J_j| ddq_max_j dt``, up to the fastest retreat
+    ``sum_j |n^T J_j| dq_max_j`` (with ``dq_max`` given). The row stays feasible on its own within
+    the acceleration box and still asks for the strongest retreat the limits allow, instead of
+    making the whole QP fall back to the distance slack every step (rows that conflict still do).
+    The cap is not derated: a derated one would hold back half of the retreat exactly when the
+    person comes faster than the arm can go.
     """
 
-    def __init__(self, d_safe: float, d_influence: float, gain: float) -> None:
+    def __init__(
+        self,
+        d_safe: float,
+        d_influence: float,
+        gain: float,
+        *,
+        ddq_max: np.ndarray | None = None,
+        retreat_derate: float = 0.0,
+        dq_max: np.ndarray | None = None,
+    ) -> None:
         self.d_safe = float(d_safe)
         self.d_influence = float(d_influence)
         self.gain = float(gain)
+        self.ddq_max = None if ddq_max is None else np.asarray(ddq_max, dtype=float)
+        self.retreat_derate = float(retreat_derate)
+        self.dq_max = None if dq_max is None else np.asarray(dq_max, dtype=float)
 
-    def active(self, distance: np.ndarray) -> np.ndarray:
-        """Bool mask of the pairs that get a row."""
-        return distance < self.d_influence
+    @property
+    def predictive(self) -> bool:
+        """Whether the braking-distance bound is on (``ddq_max`` given, ``retreat_derate`` > 0)."""
+        return self.ddq_max is not None and self.retreat_derate > 0.0
+
+    def active(
+        self,
+        distance: np.ndarray,
+        normal: np.ndarray | None = None,
+        jacobian: np.ndarray | None = None,
+        obstacle_velocity: np.ndarray | None = None,
+        *,
+        dq_prev: np.ndarray | None = None,
+        dt: float | None = None,
+    ) -> np.ndarray:
+        """Bool mask of the pairs that get a row.
+
+        ``distance`` alone (or without the braking bound): the pairs inside ``d_influence``.
+        With ``normal`` (m, 3), ``jacobian`` (m, 3, nv), ``obstacle_velocity`` (m, 3), the
+        previous command ``dq_prev`` (nv,) rad/s and ``dt`` (s) also the pairs whose braking
+        bound could bind in this step: the obstacle's closing speed plus the fastest the arm can
+        close the gap within one step's acceleration budget (from ``dq_prev``) exceeds
+        :func:`braking_speed`. A pair left out satisfies its bound whatever the QP answers.
+        """
+        near = distance < self.d_influence
+        if not self.predictive or normal is None or dq_prev is None or dt is None:
+            return near
+        rate = np.einsum("mi,min->mn", normal, jacobian)
+        approach = np.einsum("mi,mi->m", normal, obstacle_velocity)
+        arm_closing = np.abs(rate) @ (self.ddq_max * dt) - rate @ dq_prev
+        allowed = braking_speed(distance - self.d_safe, retreat_acceleration(rate, self.ddq_max, self.retreat_derate), dt)
+        return near | (approach + arm_closing > allowed)
 
     def inequalities(
         self,
@@ -138,13 +229,48 @@ class LinkDistanceLimit:
         normal: np.ndarray,
         jacobian: np.ndarray,
         obstacle_velocity: np.ndarray,
+        *,
+        dt: float | None = None,
+        dq_prev: np.ndarray | None = None,
     ) -> Inequalities:
         """Rows for pairs already selected by :meth:`active`.
 
         ``distance`` (m,), ``normal`` (m, 3), ``jacobian`` (m, 3, nv) of the arm's closest
-        points, ``obstacle_velocity`` (m, 3).
+        points, ``obstacle_velocity`` (m, 3). With ``dt`` (s) and the braking bound on, each row
+        holds the tighter of the damper (inside ``d_influence`` only) and the braking bound;
+        with ``dq_prev`` (nv,) rad/s too, the braking bound's demand is capped at what the arm
+        can give (see the class).
         """
-        G = -np.einsum("mi,min->mn", normal, jacobian)
-        approach_allowed = self.gain * (distance - self.d_safe) / (self.d_influence - self.d_safe)
-        h = approach_allowed - np.einsum("mi,mi->m", normal, obstacle_velocity)
+        rate = np.einsum("mi,min->mn", normal, jacobian)
+        G = -rate
+        approach = np.einsum("mi,mi->m", normal, obstacle_velocity)
+        damper = self.gain * (distance - self.d_safe) / (self.d_influence - self.d_safe) - approach
+        if not (self.predictive and dt is not None):
+            return Inequalities(G, damper)
+        braking = braking_speed(distance - self.d_safe, retreat_acceleration(rate, self.ddq_max, self.retreat_derate), dt) - approach
+        if dq_prev is not None:
+            braking = np.maximum(braking, -self.retreat_floor(rate, dq_prev, dt))
+        h = np.minimum(np.where(distance < self.d_influence, damper, np.inf), braking)
         return Inequalities(G, h)
+
+    def retreat_floor(self, rate: np.ndarray, dq_prev: np.ndarray, dt: float) -> np.ndarray:
+        """(m,) the most retreat rate (m/s) the braking bound demands: the previous rate
+        ``rate @ dq_prev`` plus the best one-step increase, at most the fastest retreat (with
+        ``dq_max``). ``rate`` (m, nv) rows n^T J."""
+        gain = np.abs(rate)
+        floor = rate @ dq_prev + gain @ (self.ddq_max * dt)
+        if self.dq_max is not None:
+            floor = np.minimum(floor, gain @ self.dq_max)
+        return floor
+
+
+def moving_within(distance: np.ndarray, velocity_a: np.ndarray, velocity_b: np.ndarray, reach: float) -> np.ndarray:
+    """(K, M) bool: pairs closer than ``reach`` (m) whose obstacle moves.
+
+    ``distance`` (K, M) link-to-obstacle distances (m); ``velocity_a``, ``velocity_b`` (M, 3)
+    the obstacles' end velocities (m/s, world). Only moving obstacles are examined farther out
+    than ``d_influence``: a static one closes a gap only by the arm's own motion, at the task's
+    speeds (a few cm/s to 0.05 m/s), which the damper covers; a person closes it at up to 2 m/s.
+    """
+    moving = np.any(velocity_a != 0.0, axis=1) | np.any(velocity_b != 0.0, axis=1)
+    return (distance < reach) & moving[None, :]

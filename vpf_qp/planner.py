@@ -30,6 +30,7 @@ from .limits import (
     JointVelocityLimit,
     LinkDistanceLimit,
     intersect_by_priority,
+    moving_within,
 )
 from .oscillation import OscillationMonitor
 from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
@@ -255,7 +256,10 @@ class Planner:
         )
         self.velocity_limit = JointVelocityLimit(robot.dq_max)
         self.acceleration_limit = JointAccelerationLimit(self.ddq_max)
-        self.distance_limit = LinkDistanceLimit(self.config.d_safe, self.config.d_influence, self.config.damper_gain)
+        self.distance_limit = LinkDistanceLimit(
+            self.config.d_safe, self.config.d_influence, self.config.damper_gain,
+            ddq_max=self.ddq_max, retreat_derate=self.config.retreat_derate, dq_max=robot.dq_max,
+        )
         self._reach = _reach_bound(robot)
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
         self._monitor = OscillationMonitor(self.config)
@@ -437,7 +441,10 @@ class Planner:
     def _pairs(self, distances, obstacle_set) -> _Pairs:
         """The (link capsule, obstacle) pairs within reach of the fields or the dampers."""
         reach = max(self.config.d_influence, self.config.d_f)
-        links, obstacles = np.nonzero(distances.distance < reach)
+        within = distances.distance < reach
+        if self.distance_limit.predictive:  # a moving obstacle's braking bound can bind farther out
+            within |= moving_within(distances.distance, obstacle_set.velocity_a, obstacle_set.velocity_b, self.config.predictive_reach)
+        links, obstacles = np.nonzero(within)
         index = np.full(distances.distance.shape, -1, dtype=np.intp)
         index[links, obstacles] = np.arange(links.size)
         t = distances.t_obstacle[links, obstacles][:, None]
@@ -479,9 +486,9 @@ class Planner:
             self.velocity_limit.bounds(),
             self.position_limit.bounds(q, dt),
         )
-        near = self.distance_limit.active(pair_distance)
+        near = self.distance_limit.active(pair_distance, pairs.normal, pairs.jacobian, pairs.v_obs, dq_prev=dq_prev, dt=dt)
         rows = self.distance_limit.inequalities(
-            pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near]
+            pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near], dt=dt, dq_prev=dq_prev
         )
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         problem = qp.compose(terms, bounds, rows)
