@@ -98,12 +98,45 @@ def test_a_pair_left_out_cannot_bind_for_any_command_within_the_acceleration_box
     assert left_out > 50
 
 
+def test_a_demand_beyond_the_joints_is_capped_at_the_retreat_the_bound_assumes():
+    d, n, J, v = _pair(0.3, 2.0)
+    rate = n[0] @ J[0]
+    a_r = 0.5 * np.abs(rate) @ DDQ
+    dq_prev = 0.1 * np.sign(rate)  # already retreating at rate @ dq_prev
+    capped = _limit().inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h[0]
+    uncapped = _limit().inequalities(d, n, J, v, dt=DT).h[0]
+    # 2 m/s at 0.25 m cannot be cancelled: the row asks for the previous retreat plus a_r dt.
+    assert uncapped < capped == pytest.approx(-(rate @ dq_prev + a_r * DT))
+    # ... at most the fastest retreat the velocity limits give.
+    slow = LinkDistanceLimit(0.05, 0.2, 0.15, ddq_max=DDQ, retreat_derate=0.5, dq_max=np.full(6, 0.05))
+    assert slow.inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h[0] == pytest.approx(-0.05 * np.abs(rate).sum())
+    # The capped row is feasible within the acceleration box on its own.
+    best = dq_prev + np.sign(rate) * DDQ * DT
+    assert -rate @ best <= capped
+
+
+def test_a_point_that_hardly_moves_gets_no_braking_bound():
+    """Near the base (|n^T J| tiny) the bound would swing the arm at its limits for nothing;
+    with min_acceleration it is left to the damper, even for a noisy 'approach' of 0.15 m/s."""
+    d, n, J, v = _pair(0.5, 0.15)
+    J = J * 0.01
+    gated = LinkDistanceLimit(0.05, 0.2, 0.15, ddq_max=DDQ, retreat_derate=0.5, min_acceleration=0.1)
+    assert _limit().active(d, n, J, v, dq_prev=np.zeros(6), dt=DT)[0]
+    assert not gated.active(d, n, J, v, dq_prev=np.zeros(6), dt=DT)[0]
+    inside = np.array([0.1])
+    damper = 0.15 * 0.05 / 0.15 - 0.15
+    assert gated.inequalities(inside, n, J, v, dt=DT, dq_prev=np.zeros(6)).h[0] == pytest.approx(damper)
+    assert PlannerConfig().retreat_min_acceleration == 0.1
+
+
 def test_retreat_derate_is_validated():
     for bad in (-0.1, 1.5, float("nan")):
         with pytest.raises(ConfigError, match="retreat_derate"):
             PlannerConfig(retreat_derate=bad)
     with pytest.raises(ConfigError, match="predictive_reach"):
         PlannerConfig(predictive_reach=0.0)
+    with pytest.raises(ConfigError, match="retreat_min_acceleration"):
+        PlannerConfig(retreat_min_acceleration=-1.0)
 
 
 # ---------------------------------------------------------------------------------- planner

@@ -75,6 +75,11 @@ class PlannerConfig:
       before ``d_influence``. 0.5: the best case has every joint at its limit for that one
       point, while other rows, the velocity limits and the Jacobian turning during the retreat
       take part of it. 0 turns the bound off (the damper alone, as before).
+    * ``retreat_min_acceleration`` -- (m/s^2) a pair whose derated retreat acceleration is
+      below this gets no braking-distance bound (the damper alone): a point near the base that
+      hardly moves. 0.1: such a point gains under 1 cm of retreat (a_r T^2 / 2) in the 0.4 s a
+      2 m/s hand needs to cross ``predictive_reach``, and chasing it swings the rest of the arm at
+      its limits, set off even by the tracker's velocity noise on a person standing still.
     * ``predictive_reach`` -- surface distance (m) up to which pairs with a *moving* obstacle are
       examined for that bound (static obstacles keep ``max(d_influence, d_f)``). 0.8 m: every
       pair costs a closest-point Jacobian, and within 0.8 m of a person SSM has already slowed
@@ -133,6 +138,7 @@ class PlannerConfig:
     damper_gain: float = 0.15
     ddq_max: float | tuple[float, ...] = 2.0
     retreat_derate: float = 0.5
+    retreat_min_acceleration: float = 0.1
     predictive_reach: float = 0.8
     position_limit_gain: float = 0.5
     w_position: float = 1.0
@@ -167,7 +173,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "d_safe retreat_derate start_speed_floor w_position w_orientation w_repulsion w_damping w_smoothness w_posture".split()
+        non_negative = "d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

@@ -162,15 +162,18 @@ class LinkDistanceLimit:
     approaching person starts the retreat as soon as its braking distance, not ``d_influence``,
     is reached. Where both bounds apply the tighter one holds.
 
-    The braking bound can ask for more than the joints give (a person faster than the arm, or a
-    link near the base that hardly moves). Given the previous command ``dq_prev`` its demand is
-    then capped at what the arm can give: the retreat rate must grow by no more than the best
-    one-step increase ``sum_j |n^T J_j| ddq_max_j dt``, up to the fastest retreat
-    ``sum_j |n^T J_j| dq_max_j`` (with ``dq_max`` given). The row stays feasible on its own within
-    the acceleration box and still asks for the strongest retreat the limits allow, instead of
+    The braking bound can ask for more than the joints give (a person faster than the arm).
+    Given the previous command ``dq_prev`` its demand is then capped at the retreat it assumes:
+    the retreat rate must grow by ``a_r dt`` a step (the derated share of the best one-step
+    increase), up to the fastest retreat ``sum_j |n^T J_j| dq_max_j`` (with ``dq_max`` given). The
+    row stays feasible on its own and asks for the retreat the bound was built on, instead of
     making the whole QP fall back to the distance slack every step (rows that conflict still do).
-    The cap is not derated: a derated one would hold back half of the retreat exactly when the
-    person comes faster than the arm can go.
+
+    A point that can hardly be moved away (near the base: ``a_r`` below ``min_acceleration``,
+    m/s^2) gets no braking bound: its bound would ask every joint to swing the rest of the arm
+    at its limits for a few millimetres of that point, and the tracker's velocity noise on a
+    person standing still (0.1-0.2 m/s) would trigger it. The damper still holds it inside
+    ``d_influence``.
     """
 
     def __init__(
@@ -182,6 +185,7 @@ class LinkDistanceLimit:
         ddq_max: np.ndarray | None = None,
         retreat_derate: float = 0.0,
         dq_max: np.ndarray | None = None,
+        min_acceleration: float = 0.0,
     ) -> None:
         self.d_safe = float(d_safe)
         self.d_influence = float(d_influence)
@@ -189,6 +193,7 @@ class LinkDistanceLimit:
         self.ddq_max = None if ddq_max is None else np.asarray(ddq_max, dtype=float)
         self.retreat_derate = float(retreat_derate)
         self.dq_max = None if dq_max is None else np.asarray(dq_max, dtype=float)
+        self.min_acceleration = float(min_acceleration)
 
     @property
     def predictive(self) -> bool:
@@ -220,8 +225,9 @@ class LinkDistanceLimit:
         rate = np.einsum("mi,min->mn", normal, jacobian)
         approach = np.einsum("mi,mi->m", normal, obstacle_velocity)
         arm_closing = np.abs(rate) @ (self.ddq_max * dt) - rate @ dq_prev
-        allowed = braking_speed(distance - self.d_safe, retreat_acceleration(rate, self.ddq_max, self.retreat_derate), dt)
-        return near | (approach + arm_closing > allowed)
+        a_r = retreat_acceleration(rate, self.ddq_max, self.retreat_derate)
+        allowed = braking_speed(distance - self.d_safe, a_r, dt)
+        return near | ((approach + arm_closing > allowed) & (a_r >= self.min_acceleration))
 
     def inequalities(
         self,
@@ -247,18 +253,20 @@ class LinkDistanceLimit:
         damper = self.gain * (distance - self.d_safe) / (self.d_influence - self.d_safe) - approach
         if not (self.predictive and dt is not None):
             return Inequalities(G, damper)
-        braking = braking_speed(distance - self.d_safe, retreat_acceleration(rate, self.ddq_max, self.retreat_derate), dt) - approach
+        a_r = retreat_acceleration(rate, self.ddq_max, self.retreat_derate)
+        braking = braking_speed(distance - self.d_safe, a_r, dt) - approach
         if dq_prev is not None:
             braking = np.maximum(braking, -self.retreat_floor(rate, dq_prev, dt))
+        braking = np.where(a_r >= self.min_acceleration, braking, np.inf)
         h = np.minimum(np.where(distance < self.d_influence, damper, np.inf), braking)
         return Inequalities(G, h)
 
     def retreat_floor(self, rate: np.ndarray, dq_prev: np.ndarray, dt: float) -> np.ndarray:
         """(m,) the most retreat rate (m/s) the braking bound demands: the previous rate
-        ``rate @ dq_prev`` plus the best one-step increase, at most the fastest retreat (with
-        ``dq_max``). ``rate`` (m, nv) rows n^T J."""
+        ``rate @ dq_prev`` plus ``a_r dt`` (the retreat the bound assumes), at most the fastest
+        retreat (with ``dq_max``). ``rate`` (m, nv) rows n^T J."""
         gain = np.abs(rate)
-        floor = rate @ dq_prev + gain @ (self.ddq_max * dt)
+        floor = rate @ dq_prev + retreat_acceleration(rate, self.ddq_max, self.retreat_derate) * dt
         if self.dq_max is not None:
             floor = np.minimum(floor, gain @ self.dq_max)
         return floor
