@@ -15,8 +15,8 @@ Per scenario (robot, seed):
   of the frames lost in bursts of 1-4 frames on average, latency 50-100 ms, seeded) feeding a
   :class:`~vpf_qp.tracking.SkeletonTracker` with the frames delivered by each control tick;
 * the planner stepping at ``DT`` = 0.02 s (50 Hz) with ``now=t``, the robot integrated with
-  ``robot.integrate``. SSM uses ``SsmConfig(T_r=0.23)``: the default 0.22 s counts one 100 Hz
-  cycle, a 50 Hz command is held 0.02 s (docs/safety.md: "lower it only with the timeout").
+  ``robot.integrate``. SSM uses the default ``SsmConfig()``: its T_r of 0.22 s counts one
+  100 Hz cycle (``T_cycle``), which the planner replaces with the actual 0.02 s (0.23 s).
 
 Everything is measured against the TRUE arm (:func:`vpf_qp.distance.capsule_distances`,
 ``HumanArm.DEFAULT_RADII``): the minimum link-to-arm distance, collisions (< 0), breaches of
@@ -38,8 +38,14 @@ lies closer to one true arm capsule's axis than r_link + r_arm + d_safe, the bre
 tau runs from t = 0 (rigorous: every run starts at rest in the start pose) and from the
 person's onset (the arm taken at rest in its start pose then: the person sets off within
 ``ONSET_MAX``, and the runs record how far the arm had moved, ``Run.moved_at_onset``). The rule
-is conservative (only certain losses); a survivable scenario may still be lost by any causal
-controller, and docs/safety_results.md says which and why.
+is conservative (only certain losses) but clairvoyant: it lets the arm react at the onset
+itself, which no controller fed by the sensor can.
+
+The causal rule (:func:`seen_at`) is the same test with the onset clock started where the
+motion can first be known at all: the delivery of the first frame captured after the onset (its
+latency, the frame grid, and frames lost at that moment all delay it). It credits no filter
+delay (a better tracker could have less), so it too names only certain losses, for any causal
+controller. Both splits are reported; the goal is judged on each.
 
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--jobs 2] [--methods qp_ssm,qp,pinv,vpf] [--figure]
@@ -84,8 +90,9 @@ RESULTS = ROOT / "benchmarks" / "results"
 FIGURE = ROOT / "docs" / "figures" / "protective_stop.png"
 ROBOTS = ("mico2", "jaco2", "panda", "ur5")
 DT = 0.02
-#: 0.2 s tracker timeout + one 50 Hz cycle + 0.01 s to apply the command (docs/safety.md).
-SSM = SsmConfig(T_r=0.23)
+#: The default: 0.2 s tracker timeout + one control cycle (the planner uses its dt, 0.02 s here)
+#: + 0.01 s to apply the command (docs/safety.md).
+SSM = SsmConfig()
 #: Methods: (solver, field, SSM on). ``None`` is the default QP backend.
 METHODS: dict[str, tuple[str | None, str, bool]] = {
     "qp_ssm": (None, "improved", True),
@@ -334,10 +341,18 @@ def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) ->
     return np.linalg.norm(rel - s[..., None] * ab[None], axis=-1)
 
 
-def unavoidable_breach(robot, case: Case, d_safe: float, dt: float = DT) -> tuple[float, str] | None:
+def seen_at(case: Case) -> float:
+    """The earliest time (s) a controller fed by the case's stream can know that the person
+    moves: the delivery of the first frame captured after the onset (inf if none is)."""
+    return min((f.delivery for f in case.stream().frames(0.0, case.duration) if f.capture > case.onset), default=math.inf)
+
+
+def unavoidable_breach(robot, case: Case, d_safe: float, dt: float = DT, *,
+                       react_at: float | None = None) -> tuple[float, str] | None:
     """The first tick (s) at which a breach of ``d_safe`` is certain, and the clock that proved
     it (``"from_start"``: any motion from rest at t = 0; ``"from_onset"``: any motion from rest
-    in the start pose at the person's onset), or None when the scenario is survivable.
+    in the start pose at ``react_at``, by default the person's onset: the clairvoyant rule;
+    :func:`seen_at` gives the causal one), or None when the scenario is survivable.
 
     A point p0 of a link axis can be anywhere within rho sum_j theta_j of p0 (the joints that
     move it), and in
@@ -349,6 +364,7 @@ def unavoidable_breach(robot, case: Case, d_safe: float, dt: float = DT) -> tupl
     r_link + r_arm + d_safe (or the whole ball is), the link surface breaches d_safe whatever
     the joints did.
     """
+    react_at = case.onset if react_at is None else react_at
     model = RetreatModel.at(robot, case.q_start)
     ddq = PlannerConfig().ddq_limits(robot.nv)
     signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * robot.nv)).reshape(robot.nv, -1).T  # (2^nv, nv)
@@ -360,7 +376,7 @@ def unavoidable_breach(robot, case: Case, d_safe: float, dt: float = DT) -> tupl
         rows = np.flatnonzero(near.any(axis=1))
         if not rows.size:
             continue
-        for clock, elapsed in (("from_start", t), ("from_onset", max(t - case.onset, 0.0))):
+        for clock, elapsed in (("from_start", t), ("from_onset", max(t - react_at, 0.0))):
             theta = max_joint_travel(elapsed, ddq, robot.dq_max)
             # Lever bound: p stays within sum_j rho theta_j of p0 (any direction).
             travel = model.moved_by[rows] @ theta  # (rows,) sum of the travels of the joints that move p
@@ -405,6 +421,8 @@ class Run:
     dropout: float
     moved_at_onset: float = 0.0
     modes: dict[str, int] = field(default_factory=dict)
+    #: Survivable under the causal rule too (the onset known only once a frame shows it).
+    causal_survivable: bool = True
 
 
 @dataclass
@@ -418,9 +436,12 @@ class Record:
     age: list = field(default_factory=list)
 
 
-def make_planner(robot, method: str) -> vpf_qp.Planner:
+def make_planner(robot, method: str, retreat_derate: float | None = None) -> vpf_qp.Planner:
+    """The planner of ``method``; ``retreat_derate`` overrides PlannerConfig's (0: the damper
+    alone, the planner as it was before the braking-distance bound)."""
     solver, field_name, ssm = METHODS[method]
-    return vpf_qp.Planner(robot, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
+    config = PlannerConfig() if retreat_derate is None else PlannerConfig(retreat_derate=retreat_derate)
+    return vpf_qp.Planner(robot, config, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
 
 
 def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, survivable: bool, *,
@@ -503,20 +524,25 @@ _ROBOTS: dict = {}
 _PLANNERS: dict = {}
 
 
-def evaluate(task: tuple[str, int, tuple[str, ...], bool]) -> list[Run]:
-    """Every method on the scenario (robot, seed[, short]): one worker task."""
-    name, seed, methods, short = task
+def evaluate(task: tuple) -> list[Run]:
+    """Every method on the scenario (robot, seed, methods, short[, retreat_derate]): one worker task."""
+    name, seed, methods, short, *rest = task
+    retreat_derate = rest[0] if rest else None
     if name not in _ROBOTS:
         _ROBOTS[name] = load_robot(name)
     robot = _ROBOTS[name]
     case = draw_case(robot, seed, short=short)
-    survivable = unavoidable_breach(robot, case, PlannerConfig().d_safe) is None
+    d_safe = PlannerConfig().d_safe
+    survivable = unavoidable_breach(robot, case, d_safe) is None
+    causal = survivable and unavoidable_breach(robot, case, d_safe, react_at=seen_at(case)) is None
     runs = []
     for method in methods:
-        key = (name, method)
+        key = (name, method, retreat_derate)
         if key not in _PLANNERS:
-            _PLANNERS[key] = make_planner(robot, method)
-        runs.append(run_case(robot, _PLANNERS[key], case, method, survivable))
+            _PLANNERS[key] = make_planner(robot, method, retreat_derate)
+        run = run_case(robot, _PLANNERS[key], case, method, survivable)
+        run.causal_survivable = causal
+        runs.append(run)
     return runs
 
 
@@ -582,35 +608,45 @@ def _cell(key: str, value, method: str) -> str:
     return str(value)
 
 
+#: The two survivability rules: the attribute of :class:`Run` and the tables' label.
+RULES = {"causal": ("causal_survivable", "causal rule (reaction from the first frame that shows the motion)"),
+         "clairvoyant": ("survivable", "clairvoyant rule (reaction at the onset itself)")}
+
+
 def tables(runs: list[Run], robots, methods) -> tuple[str, list[dict]]:
-    """Markdown tables (survivable, unsurvivable) and the CSV rows."""
+    """Markdown tables (survivable, unsurvivable; under each rule) and the CSV rows."""
     out, rows = [], []
-    for subset, label in ((True, "Survivable scenarios"), (False, "Unsurvivable scenarios (breach certain, reported apart)")):
-        out += [f"### {label}", "", "| robot | method | " + " | ".join(c for _, c in COLUMNS) + " |",
+    sections = [(rule, subset) for rule in RULES for subset in (True, False)]
+    for rule, subset in sections:
+        attribute, rule_label = RULES[rule]
+        label = "Survivable scenarios" if subset else "Unsurvivable scenarios (breach certain, reported apart)"
+        out += [f"### {label}, {rule_label}", "", "| robot | method | " + " | ".join(c for _, c in COLUMNS) + " |",
                 "|---|---|" + "---|" * len(COLUMNS)]
         for robot in [*robots, "all"]:
             for method in methods:
-                chosen = [r for r in runs if r.method == method and r.survivable == subset and robot in (r.robot, "all")]
+                chosen = [r for r in runs if r.method == method and getattr(r, attribute) == subset and robot in (r.robot, "all")]
                 s = summarise(chosen)
-                rows.append({"set": "survivable" if subset else "unsurvivable", "robot": robot, "method": method, **s})
+                rows.append({"rule": rule, "set": "survivable" if subset else "unsurvivable", "robot": robot, "method": method, **s})
                 out.append(f"| {robot} | {METHOD_LABELS[method]} | " + " | ".join(_cell(k, s[k], method) for k, _ in COLUMNS) + " |")
         out.append("")
     return "\n".join(out), rows
 
 
 def failures(runs: list[Run]) -> str:
-    """The survivable QP+SSM runs that collided, breached or did not arrive, with seeds."""
+    """The (clairvoyantly) survivable QP+SSM runs that collided, breached or did not arrive,
+    with seeds and whether the causal rule calls them survivable."""
     lines = []
     for r in sorted(runs, key=lambda r: (r.robot, r.seed)):
         if r.method != "qp_ssm" or not r.survivable or (r.arrived and not r.breach and not r.collision):
             continue
         what = "collision" if r.collision else "breach" if r.breach else "no arrival"
         modes = ", ".join(f"{m} {c}" for m, c in sorted(r.modes.items(), key=lambda x: -x[1]))
-        lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {what} | {r.min_distance:.3f} | {modes} |")
+        causal = "yes" if r.causal_survivable else "no"
+        lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {what} | {r.min_distance:.3f} | {modes} |")
     if not lines:
         return "None.\n"
-    return "\n".join(["| robot | seed | kind | peak hand m/s | dropout | outcome | min dist (m) | steps per mode |",
-                      "|---|---|---|---|---|---|---|---|", *lines, ""])
+    return "\n".join(["| robot | seed | kind | peak hand m/s | dropout | causally survivable | outcome | min dist (m) | steps per mode |",
+                      "|---|---|---|---|---|---|---|---|---|", *lines, ""])
 
 
 # --------------------------------------------------------------------------------------------
@@ -675,13 +711,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes")
     parser.add_argument("--out", type=Path, default=RESULTS, help="directory of safety.md and safety.csv")
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
+    parser.add_argument("--retreat-derate", type=float, default=None,
+                        help="PlannerConfig.retreat_derate for every method (0: no braking-distance bound; default: the config's)")
     args = parser.parse_args(argv)
     robots = [r for r in args.robots.split(",") if r]
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         parser.error(f"unknown methods {unknown}; expected some of {list(METHODS)}")
-    tasks = [(robot, args.seed + i, methods, False) for robot in robots for i in range(args.per_robot)]
+    tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
     start = time.perf_counter()
     runs: list[Run] = []
     with multiprocessing.Pool(args.jobs) as pool:
@@ -700,14 +738,17 @@ def main(argv: list[str] | None = None) -> None:
         f"{env['date']}, {env['machine']}; Python {env['python']}, numpy {env['numpy']}, pinocchio {env['pinocchio']}, "
         f"vpf_qp {env['vpf_qp']} ({env['commit']}), default QP backend {env['qp']}.", "",
         f"`python benchmarks/safety.py --per-robot {args.per_robot} --robots {args.robots} --seed {args.seed} "
-        f"--jobs {args.jobs} --methods {','.join(methods)}`: {len(tasks)} scenarios x {len(methods)} methods, "
+        f"--jobs {args.jobs} --methods {','.join(methods)}"
+        f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
         f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {cpu:.0f} s of runs). "
         f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here.", "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Survivable: no certain breach under the retreat-capacity rule (benchmarks/safety.py).", "",
+        "moved. Survivable: no certain breach under the retreat-capacity rule (benchmarks/safety.py), with the "
+        "arm's reaction clock started at the first frame that shows the motion (causal) or at the onset "
+        "itself (clairvoyant, the earlier rule).", "",
     ]
-    text = "\n".join(header) + table + "\n### QP + SSM on survivable scenarios: collisions, breaches, non-arrivals\n\n" + failures(runs)
+    text = "\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions, breaches, non-arrivals\n\n" + failures(runs)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "safety.md").write_text(text)
     with open(args.out / "safety.csv", "w", newline="") as f:

@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import safety  # noqa: E402
 
 from vpf_qp.config import PlannerConfig  # noqa: E402
+from vpf_qp.robots import load_robot  # noqa: E402
 
 SCENARIOS = [("mico2", seed) for seed in range(440)] + [
     (robot, seed) for robot in ("jaco2", "panda", "ur5") for seed in range(20)
@@ -44,6 +45,26 @@ def test_some_scenarios_are_classified_unsurvivable(runs):
     lost = [r for r in runs if not r.survivable]
     assert lost, "the survivability rule never fired: the classification is not exercised"
     assert len(lost) < len(runs) / 2
+    causal = [r for r in runs if not r.causal_survivable]
+    assert len(causal) > len(lost), "the causal rule never named a scenario the clairvoyant one survives"
+    assert len(causal) < len(runs) / 2
+
+
+@pytest.mark.parametrize("robot_name", ["mico2", "panda"])
+def test_the_survivability_rule_only_loses_scenarios_when_the_reaction_comes_later(robot_name):
+    """The causal rule starts the arm's clock at the first delivered frame that shows the
+    motion: never before the onset plus the stream's least latency (50 ms), and a later reaction
+    can turn a survivable scenario into a lost one, never the other way round."""
+    robot = load_robot(robot_name)
+    d_safe = PlannerConfig().d_safe
+    for seed in range(12):
+        case = safety.draw_case(robot, seed, short=True)
+        seen = safety.seen_at(case)
+        assert seen >= case.onset + 0.05
+        verdicts = [safety.unavoidable_breach(robot, case, d_safe, react_at=case.onset + delay) is None
+                    for delay in (0.0, 0.1, 0.2, 0.4)]
+        assert verdicts == sorted(verdicts, reverse=True), (seed, verdicts)
+        assert (safety.unavoidable_breach(robot, case, d_safe) is None) == verdicts[0]  # the default: the onset
 
 
 @pytest.mark.xfail(
