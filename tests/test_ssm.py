@@ -218,7 +218,7 @@ def test_the_reaction_time_counts_the_actual_control_period():
     assert reaction_time(c, 0.001) == pytest.approx(0.211)
     at_50 = for_period(c, 0.02)
     assert (at_50.T_r, at_50.T_cycle) == (pytest.approx(0.23), 0.02)
-    assert for_period(at_50, 0.02) is at_50 and for_period(c, 0.01) is c  # idempotent
+    assert for_period(at_50, 0.02) == at_50 and for_period(c, 0.01) == c  # idempotent (cached: equal, maybe not the same object)
     # S_p of a robot at rest grows by v_h times the longer hold.
     assert protective_distance(2.0, 0.0, at_50, math.inf) - protective_distance(2.0, 0.0, c, math.inf) == pytest.approx(0.02)
     with pytest.raises(InputError, match="dt"):
