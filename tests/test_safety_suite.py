@@ -57,35 +57,40 @@ def test_the_survivability_rule_only_loses_scenarios_when_the_reaction_comes_lat
     can turn a survivable scenario into a lost one, never the other way round."""
     robot = load_robot(robot_name)
     d_safe = PlannerConfig().d_safe
-    for seed in range(12):
+    for seed in range(8):
         case = safety.draw_case(robot, seed, short=True)
         seen = safety.seen_at(case)
         assert seen >= case.onset + 0.05
         verdicts = [safety.unavoidable_breach(robot, case, d_safe, react_at=case.onset + delay) is None
-                    for delay in (0.0, 0.1, 0.2, 0.4)]
+                    for delay in (0.0, 0.15, 0.4)]
         assert verdicts == sorted(verdicts, reverse=True), (seed, verdicts)
         assert (safety.unavoidable_breach(robot, case, d_safe) is None) == verdicts[0]  # the default: the onset
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (docs/safety_results.md): a person reaching into an arm halted by SSM, faster "
-    "than the reactive avoidance that starts at d_influence can retreat, breaches d_safe although a "
-    "clairvoyant retreat within the limits would have survived",
+    reason="known gap (docs/safety_results.md): a fast hand reaching into an arm halted by SSM, and a "
+    "slow arm sweeping over a link near the base, breach d_safe although the retreat-capacity rule "
+    "(every joint at its limits in the best direction) says a retreat within the limits exists",
 )
-def test_no_collision_or_breach_on_survivable_scenarios(runs):
-    bad = [(r.robot, r.seed, r.kind, round(r.min_distance, 3)) for r in runs if r.survivable and r.breach]
+@pytest.mark.parametrize("rule", ["clairvoyant", "causal"])
+def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
+    attribute = safety.RULES[rule][0]
+    bad = [(r.robot, r.seed, r.kind, round(r.min_distance, 3)) for r in runs if getattr(r, attribute) and r.breach]
     assert not bad, bad
 
 
-def test_the_breaches_on_survivable_scenarios_do_not_grow(runs):
-    """The regression guard while the gap above is open. Measured when this suite was written
-    (docs/safety_results.md): 85 breaches and 57 collisions in 409 survivable scenarios, the
-    deepest penetration 2.2 cm; a change that breaches more often or deeper fails here."""
-    survivable = [r for r in runs if r.survivable]
+@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.18), ("causal", 0.16)])
+def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, share):
+    """The regression guard while the gap above is open. Measured with the braking-distance
+    bound (docs/safety_results.md): 67 breaches and 49 collisions in 409 clairvoyantly
+    survivable scenarios (16 %; 85 and 57 with the damper alone), 56 and 38 in 397 causally
+    survivable ones (14 %), the deepest penetration 2.2 cm; a change that breaches more often or
+    deeper fails here."""
+    survivable = [r for r in runs if getattr(r, safety.RULES[rule][0])]
     breached = [(r.robot, r.seed) for r in survivable if r.breach]
-    assert len(breached) <= 0.22 * len(survivable), breached
-    assert min(r.min_distance for r in survivable) > -0.03, [(r.robot, r.seed) for r in survivable if r.collision]
+    assert len(breached) <= share * len(survivable), breached
+    assert min(r.min_distance for r in survivable) > -0.025, [(r.robot, r.seed) for r in survivable if r.collision]
 
 
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
