@@ -18,6 +18,7 @@ from typing import Literal, Sequence
 
 import numpy as np
 import pinocchio as pin
+import qpsolvers
 
 from . import fields, qp, solvers, tasks
 from .config import PlannerConfig
@@ -31,9 +32,10 @@ from .limits import (
     JointVelocityLimit,
     LinkDistanceLimit,
     intersect_by_priority,
+    moving_within,
 )
 from .oscillation import OscillationMonitor
-from .ssm import SsmConfig, point_braking, speed_scale
+from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
 from .tracking import SkeletonTracker
 from .validation import as_finite_array, as_time
 from .virtual_target import VirtualTarget, moved_enough, obstacle_centre_for, virtual_target
@@ -206,6 +208,7 @@ class _Resolved:
     repulsion: fields.RepulsionTargets
     relaxed_joints: tuple[int, ...]
     num_rows: int
+    problem: qpsolvers.Problem | None = None  # the hard QP (None for pseudo-inverse backends)
 
 
 class Planner:
@@ -237,6 +240,8 @@ class Planner:
             raise InputError(f"tracker: expected a vpf_qp.tracking.SkeletonTracker, got {type(tracker).__name__}")
         if ssm is not None and not isinstance(ssm, SsmConfig):
             raise InputError(f"ssm: expected a vpf_qp.ssm.SsmConfig, got {type(ssm).__name__}")
+        if ssm is not None and tracker is not None:
+            check_timeout(ssm, tracker.config.timeout)
         self.tracker = tracker
         self.ssm = ssm
         self.robot = robot
@@ -254,13 +259,17 @@ class Planner:
         )
         self.velocity_limit = JointVelocityLimit(robot.dq_max)
         self.acceleration_limit = JointAccelerationLimit(self.ddq_max)
-        self.distance_limit = LinkDistanceLimit(self.config.d_safe, self.config.d_influence, self.config.damper_gain)
+        self.distance_limit = LinkDistanceLimit(
+            self.config.d_safe, self.config.d_influence, self.config.damper_gain,
+            ddq_max=self.ddq_max, retreat_derate=self.config.retreat_derate, dq_max=robot.dq_max,
+            min_acceleration=self.config.retreat_min_acceleration,
+        )
         self._reach = _reach_bound(robot)
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
         self._monitor = OscillationMonitor(self.config)
         self._distances = None  # capsule_distances workspace
         # The step's QP and the look-ahead's predicted ones live in separate workspaces, so
-        # that last_problem stays the step's own after a look-ahead.
+        # that the look-ahead never overwrites the step's problem.
         self._qp_workspace = qp.Workspace(nv)
         self._lookahead_workspace = qp.Workspace(nv)
         #: How often each fault of :attr:`StepInfo.faults` occurred since the planner was built.
@@ -275,9 +284,19 @@ class Planner:
         """Forget the previous command and the start of the current motion."""
         self._state = _State(dq_prev=np.zeros(self.robot.nv))
         self._monitor.reset()
-        #: The hard QP of the last step (a :class:`qpsolvers.Problem`), None for pseudo-inverse
-        #: backends: for diagnostics and for checking a solution against its own constraints.
-        self.last_problem = None
+        self._last_problem = None
+
+    @property
+    def last_problem(self) -> qpsolvers.Problem | None:
+        """A copy of the hard QP of the last step (None for pseudo-inverse backends, or before
+        the first step): for diagnostics and for checking a solution against its own
+        constraints. The planner refills its own problem in place each step, so this copy is
+        made when asked for, and stays as it was."""
+        problem = self._last_problem
+        if problem is None:
+            return None
+        copy = [None if m is None else m.copy() for m in (problem.P, problem.q, problem.G, problem.h, problem.lb, problem.ub)]
+        return qpsolvers.Problem(*copy[:4], lb=copy[4], ub=copy[5])
 
     # ------------------------------------------------------------------ the control step
     def step(self, q, goal, obstacles: Sequence = (), dt: float = 0.01, *, now: float | None = None) -> Step:
@@ -334,7 +353,7 @@ class Planner:
         v_att, omega_att = self._attraction(pose, goal, mode)
         if mode == "detour":
             v_att = self._detour_velocity(p_ee)
-        separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set)
+        separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set, dt)
         if ssm_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
             v_att = v_att * ssm_scale
             omega_att = None if omega_att is None else omega_att * ssm_scale
@@ -343,6 +362,7 @@ class Planner:
 
         result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace)
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
+        self._last_problem = result.problem
         if stale:  # where the person is now is unknown: stop along the path, within the limits
             dq = qp.brake(state.dq_prev, self.ddq_max, dt)
             mode = "protective_stop"
@@ -420,12 +440,13 @@ class Planner:
             faults.append("tracker_stale")
         return tuple(faults)
 
-    def _separation_monitoring(self, distances, obstacles, obstacle_set) -> tuple[float | None, float | None, float]:
+    def _separation_monitoring(self, distances, obstacles, obstacle_set, dt) -> tuple[float | None, float | None, float]:
         """ISO/TS 15066 speed and separation monitoring against the human arms among the obstacles.
 
         Returns the separation (m, robot to the nearest person), the protective separation
         distance S_p (m) and the scale (0..1) of the task speed that keeps the separation above
-        it, for the arm's point nearest to a person moving as it does now (``dq_prev``).
+        it, for the arm's point nearest to a person moving as it does now (``dq_prev``), with the
+        reaction time of a loop at ``dt`` (:func:`~vpf_qp.ssm.for_period`).
         (None, None, 1.0) without an SSM configuration or without a person in view.
         """
         if self.ssm is None or not len(obstacle_set):
@@ -438,17 +459,19 @@ class Planner:
         separation = float(d[link, row])
         jacobian = self.robot.point_jacobians(np.array([link]), distances.point_link[link, row][None])[0]
         v_r, a_stop = point_braking(jacobian, self._state.dq_prev, self.ddq_max, check=False)
-        scale, protective = speed_scale(separation, v_r, None, self.ssm, a_stop)
+        scale, protective = speed_scale(separation, v_r, None, for_period(self.ssm, dt), a_stop)
         return separation, protective, scale
 
     # ------------------------------------------------------------------ resolution
     def _pairs(self, distances, obstacle_set) -> _Pairs:
         """The (link capsule, obstacle) pairs within reach of the fields or the dampers."""
         reach = max(self.config.d_influence, self.config.d_f)
+        within = distances.distance < reach
+        if self.distance_limit.predictive:  # a moving obstacle's braking bound can bind farther out
+            within |= moving_within(distances.distance, obstacle_set.velocity_a, obstacle_set.velocity_b, self.config.predictive_reach)
         # Flat (K M) pair numbers: one index array per gather instead of two.
-        M = distances.distance.shape[1]
-        flat = (distances.distance.reshape(-1) < reach).nonzero()[0]
-        links, obstacles = np.divmod(flat, M)
+        flat = within.reshape(-1).nonzero()[0]
+        links, obstacles = np.divmod(flat, distances.distance.shape[1])
         index = np.full(distances.distance.shape, -1, dtype=np.intp)
         index.reshape(-1)[flat] = np.arange(flat.size)
         t = distances.t_obstacle.reshape(-1)[flat][:, None]
@@ -494,16 +517,15 @@ class Planner:
             self.velocity_limit.bounds(),
             self.position_limit.bounds(q, dt),
         )
-        near = self.distance_limit.active(pair_distance)
+        near = self.distance_limit.active(pair_distance, pairs.normal, pairs.jacobian, pairs.v_obs, dq_prev=dq_prev, dt=dt)
         rows = self.distance_limit.inequalities(
-            pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near]
+            pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near], dt=dt, dq_prev=dq_prev
         )
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         problem = qp.compose(terms, bounds, rows, workspace)
-        self.last_problem = problem
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
-        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size))
+        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem)
 
     def _cost_terms(self, q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal) -> list:
         config = self.config
@@ -535,7 +557,6 @@ class Planner:
         one resolution per step instead of a whole control step.
         """
         config, state = self.config, self._state
-        saved_problem = self.last_problem
         J_lin = J_ee[:3]
         ee_pairs = np.isin(pairs.links, self._ee_capsules)
         p, q_pred, d_pred, dq_pred = pose.translation.copy(), q.copy(), pairs.distance.copy(), dq
@@ -553,7 +574,6 @@ class Planner:
             dq_pred = result.dq
             if goal_distance <= config.goal_tolerance:
                 break
-        self.last_problem = saved_problem
         return nearest
 
     def _lookahead_reach(self, dq, dt, rate_rows, approach) -> float:
