@@ -93,7 +93,7 @@ STAGES = (
     ("repulsion (fields)", fields, "combine_repulsion"),
     ("joint bounds: position limit", "position_limit", "bounds"),
     ("joint bounds: intersection", planner_module, "intersect_by_priority"),
-    ("distance rows", "distance_limit", "inequalities"),
+    ("distance rows", "distance_limit", "rows"),
     ("cost terms", "", "_cost_terms"),
     ("compose QP", qp, "compose"),
     ("QP solve (backend, its data check included)", "backend", "solve"),

@@ -230,15 +230,9 @@ class LinkDistanceLimit:
         close the gap within one step's acceleration budget (from ``dq_prev``) exceeds
         :func:`braking_speed`. A pair left out satisfies its bound whatever the QP answers.
         """
-        near = distance < self.d_influence
         if not self.predictive or normal is None or dq_prev is None or dt is None:
-            return near
-        rate = np.einsum("mi,min->mn", normal, jacobian)
-        approach = np.einsum("mi,mi->m", normal, obstacle_velocity)
-        arm_closing = np.abs(rate) @ (self.ddq_max * dt) - rate @ dq_prev
-        a_r = retreat_acceleration(rate, self.ddq_max, self.retreat_derate)
-        allowed = braking_speed(distance - self.d_safe, a_r, dt)
-        return near | ((approach + arm_closing > allowed) & (a_r >= self.min_acceleration))
+            return distance < self.d_influence
+        return self._bounds(distance, *pair_rates(normal, jacobian, obstacle_velocity), dt, dq_prev)[0]
 
     def inequalities(
         self,
@@ -258,29 +252,51 @@ class LinkDistanceLimit:
         with ``dq_prev`` (nv,) rad/s too, the braking bound's demand is capped at what the arm
         can give (see the class).
         """
-        rate = np.einsum("mi,min->mn", normal, jacobian)
-        G = -rate
-        approach = np.einsum("mi,mi->m", normal, obstacle_velocity)
+        rate, approach = pair_rates(normal, jacobian, obstacle_velocity)
+        return Inequalities(-rate, self._bounds(distance, rate, approach, dt, dq_prev)[1])
+
+    def rows(
+        self, distance: np.ndarray, rate: np.ndarray, approach: np.ndarray, *, dt: float, dq_prev: np.ndarray
+    ) -> Inequalities:
+        """:meth:`active` and :meth:`inequalities` in one pass, from the pairs' rates.
+
+        ``distance`` (m,) m of every candidate pair, ``rate`` (m, nv) their rows ``n^T J_p``
+        and ``approach`` (m,) ``n^T v_obs`` (m/s), as :func:`pair_rates` gives them; returns the
+        rows of the pairs :meth:`active` selects, in their order.
+        """
+        selected, h = self._bounds(distance, rate, approach, dt, dq_prev)
+        return Inequalities(-rate[selected], h[selected])
+
+    def _bounds(self, distance, rate, approach, dt, dq_prev) -> tuple[np.ndarray, np.ndarray]:
+        """(m,) bool: which pairs get a row; (m,) their ``h`` (the rows' ``G`` is ``-rate``)."""
+        near = distance < self.d_influence
         damper = self.gain * (distance - self.d_safe) / (self.d_influence - self.d_safe) - approach
         if not (self.predictive and dt is not None):
-            return Inequalities(G, damper)
+            return near, damper
         a_r = retreat_acceleration(rate, self.ddq_max, self.retreat_derate)
-        braking = braking_speed(distance - self.d_safe, a_r, dt) - approach
+        allowed = braking_speed(distance - self.d_safe, a_r, dt)
+        can_brake = a_r >= self.min_acceleration
+        braking = allowed - approach
         if dq_prev is not None:
-            braking = np.maximum(braking, -self.retreat_floor(rate, dq_prev, dt))
-        braking = np.where(a_r >= self.min_acceleration, braking, np.inf)
-        h = np.minimum(np.where(distance < self.d_influence, damper, np.inf), braking)
-        return Inequalities(G, h)
+            rate_prev = rate @ dq_prev
+            floor = rate_prev + a_r * dt
+            if self.dq_max is not None:
+                floor = np.minimum(floor, np.abs(rate) @ self.dq_max)
+            braking = np.maximum(braking, -floor)
+            # Could bind this step: the obstacle's closing plus the most the arm can close it.
+            arm_closing = a_r * (dt / self.retreat_derate) - rate_prev  # every joint's budget against the gap
+            near = near | ((approach + arm_closing > allowed) & can_brake)
+        h = np.minimum(np.where(distance < self.d_influence, damper, np.inf), np.where(can_brake, braking, np.inf))
+        return near, h
 
-    def retreat_floor(self, rate: np.ndarray, dq_prev: np.ndarray, dt: float) -> np.ndarray:
-        """(m,) the most retreat rate (m/s) the braking bound demands: the previous rate
-        ``rate @ dq_prev`` plus ``a_r dt`` (the retreat the bound assumes), at most the fastest
-        retreat (with ``dq_max``). ``rate`` (m, nv) rows n^T J."""
-        gain = np.abs(rate)
-        floor = rate @ dq_prev + retreat_acceleration(rate, self.ddq_max, self.retreat_derate) * dt
-        if self.dq_max is not None:
-            floor = np.minimum(floor, gain @ self.dq_max)
-        return floor
+
+def pair_rates(normal: np.ndarray, jacobian: np.ndarray, obstacle_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pair's gap rate per joint velocity, ``n^T J_p`` (m, nv) in m/s per rad/s, and the
+    obstacle's own closing speed ``n^T v_obs`` (m,) in m/s, from ``normal`` (m, 3), the arm
+    points' ``jacobian`` (m, 3, nv) and ``obstacle_velocity`` (m, 3)."""
+    rate = np.matmul(normal[:, None, :], jacobian)[:, 0, :]
+    approach = (normal * obstacle_velocity).sum(axis=1)
+    return rate, approach
 
 
 def moving_within(distance: np.ndarray, velocity_a: np.ndarray, velocity_b: np.ndarray, reach: float) -> np.ndarray:

@@ -33,6 +33,7 @@ from .limits import (
     LinkDistanceLimit,
     intersect_by_priority,
     moving_within,
+    pair_rates,
 )
 from .oscillation import OscillationMonitor
 from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
@@ -176,7 +177,9 @@ class _Pairs:
     ``links``, ``obstacles`` (m,) indices; ``index`` (K, M) the pair number of each (link,
     obstacle), -1 for pairs out of reach; ``distance`` (m,) m; ``normal`` (m, 3);
     ``jacobian`` (m, 3, nv) of the arm's closest points; ``v_obs`` (m, 3) obstacle velocity at
-    its closest point; ``all_normals``, ``all_points`` the (K, M, 3) normals and closest link
+    its closest point; ``rate`` (m, nv) the rows n^T J (each pair distance's rate per joint
+    velocity, m/s per rad/s) and ``approach`` (m,) n^T v_obs (how fast each obstacle closes the
+    gap by itself, m/s); ``all_normals``, ``all_points`` the (K, M, 3) normals and closest link
     points of every pair.
     """
 
@@ -187,18 +190,10 @@ class _Pairs:
     normal: np.ndarray
     jacobian: np.ndarray
     v_obs: np.ndarray
+    rate: np.ndarray
+    approach: np.ndarray
     all_normals: np.ndarray
     all_points: np.ndarray
-
-    @property
-    def rate_rows(self) -> np.ndarray:
-        """(m, nv) rows n^T J: each pair distance's rate per joint velocity (m/s per rad/s)."""
-        return np.einsum("mi,min->mn", self.normal, self.jacobian)
-
-    @property
-    def approach(self) -> np.ndarray:
-        """(m,) n^T v_obs: how fast each obstacle closes the gap by itself (m/s)."""
-        return np.einsum("mi,mi->m", self.normal, self.v_obs)
 
 
 @dataclass(frozen=True)
@@ -374,9 +369,8 @@ class Planner:
             # With no pair in reach there is nothing to predict.
             if mode == "attract" and pairs.distance.size and goal_distance > config.d_1:
                 predicted = []
-                rate_rows, approach = pairs.rate_rows, pairs.approach
-                if self._monitor.lookahead_can_matter(ee_distance, self._lookahead_reach(dq, dt, rate_rows, approach)):
-                    predicted = self._lookahead(q, dq, dt, J_ee, omega_att, pose, goal, pairs, rate_rows, approach)
+                if self._monitor.lookahead_can_matter(ee_distance, self._lookahead_reach(dq, dt, pairs)):
+                    predicted = self._lookahead(q, dq, dt, J_ee, omega_att, pose, goal, pairs)
                 verdict = self._monitor.verdict(predicted)
                 if verdict is not None:
                     row = int(np.argmin(distances.distance.min(axis=0)))  # the obstacle nearest the arm
@@ -477,14 +471,19 @@ class Planner:
         t = distances.t_obstacle.reshape(-1)[flat][:, None]
         velocity_a = obstacle_set.velocity_a[obstacles]
         v_obs = velocity_a + t * (obstacle_set.velocity_b[obstacles] - velocity_a)
+        normal = distances.normal.reshape(-1, 3)[flat]
+        jacobian = self.robot.point_jacobians(links, distances.point_link.reshape(-1, 3)[flat])
+        rate, approach = pair_rates(normal, jacobian, v_obs)
         return _Pairs(
             links=links,
             obstacles=obstacles,
             index=index,
             distance=distances.distance.reshape(-1)[flat],
-            normal=distances.normal.reshape(-1, 3)[flat],
-            jacobian=self.robot.point_jacobians(links, distances.point_link.reshape(-1, 3)[flat]),
+            normal=normal,
+            jacobian=jacobian,
             v_obs=v_obs,
+            rate=rate,
+            approach=approach,
             all_normals=distances.normal,
             all_points=distances.point_link,
         )
@@ -517,10 +516,7 @@ class Planner:
             self.velocity_limit.bounds(),
             self.position_limit.bounds(q, dt),
         )
-        near = self.distance_limit.active(pair_distance, pairs.normal, pairs.jacobian, pairs.v_obs, dq_prev=dq_prev, dt=dt)
-        rows = self.distance_limit.inequalities(
-            pair_distance[near], pairs.normal[near], pairs.jacobian[near], pairs.v_obs[near], dt=dt, dq_prev=dq_prev
-        )
+        rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
@@ -547,7 +543,7 @@ class Planner:
         return terms
 
     # ------------------------------------------------------------------ oscillation handling
-    def _lookahead(self, q, dq, dt, J_ee, omega_att, pose, goal, pairs: _Pairs, rate_rows, approach) -> list[float]:
+    def _lookahead(self, q, dq, dt, J_ee, omega_att, pose, goal, pairs: _Pairs) -> list[float]:
         """The paper's look-ahead: the end effector's nearest obstacle distance (m) over the
         next ``lookahead_steps`` steps.
 
@@ -564,7 +560,7 @@ class Planner:
         for _ in range(config.lookahead_steps):
             p += J_lin @ dq_pred * dt
             q_pred = q_pred + dq_pred * dt
-            d_pred = d_pred + (rate_rows @ dq_pred - approach) * dt
+            d_pred = d_pred + (pairs.rate @ dq_pred - pairs.approach) * dt
             goal_distance = float(np.linalg.norm(goal.position - p))
             v_att = self._position_attraction(p, goal.position, state.d0)
             result = self._resolve(
@@ -576,13 +572,13 @@ class Planner:
                 break
         return nearest
 
-    def _lookahead_reach(self, dq, dt, rate_rows, approach) -> float:
+    def _lookahead_reach(self, dq, dt, pairs: _Pairs) -> float:
         """How far (m) any pair distance can move over the look-ahead: the steps' horizon times
         the fastest closing rate now plus what one acceleration budget per step can add
         (every pair rate is linear in dq, and dq changes by at most ddq_max dt a step)."""
         steps = self.config.lookahead_steps
-        rate = np.abs(rate_rows @ dq - approach).max()
-        growth = (np.abs(rate_rows) @ (self.ddq_max * dt)).max()
+        rate = np.abs(pairs.rate @ dq - pairs.approach).max()
+        growth = (np.abs(pairs.rate) @ (self.ddq_max * dt)).max()
         return float(steps * dt * (rate + steps * growth))
 
     def _target_obstacle(self, row: int, p_ee, goal, obstacles, obstacle_set) -> tuple[np.ndarray, float, np.ndarray | None]:
