@@ -48,7 +48,11 @@ delay (a better tracker could have less), so it too names only certain losses, f
 controller. Both splits are reported; the goal is judged on each.
 
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
-                                [--jobs 2] [--methods qp_ssm,qp,pinv,vpf] [--figure]
+                                [--executor dask|serial] [--scheduler tcp://host:8786] [--workers 2]
+                                [--methods qp_ssm,qp,pinv,vpf] [--figure]
+
+The scenarios run through :func:`vpf_qp.sweep.map_runs`: a Dask ``LocalCluster`` by default,
+an existing cluster with ``--scheduler``, or serially; the results do not depend on it.
 
 writes ``benchmarks/results/safety.md`` and ``safety.csv`` (``--figure`` also
 ``docs/figures/protective_stop.png``). The full run the issue asks for is ``--per-robot 10000``;
@@ -59,12 +63,7 @@ from __future__ import annotations
 
 import argparse
 import csv
-import datetime
 import math
-import multiprocessing
-import os
-import platform
-import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,7 +73,7 @@ import numpy as np
 import pinocchio as pin
 
 import vpf_qp
-from vpf_qp import solvers
+from vpf_qp import bench, sweep
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.geometry import HumanArm, ObstacleSet
@@ -566,32 +565,6 @@ def summarise(runs: list[Run]) -> dict:
     }
 
 
-def environment() -> dict:
-    """Date, machine and versions for the results' header."""
-    cpu = platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "vpf_qp"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        commit += " + uncommitted package changes" if dirty else ""
-    except OSError:
-        commit = "?"
-    return {
-        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "machine": f"{cpu}, {os.cpu_count()} CPUs, {platform.system()} {platform.release()}",
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "pinocchio": pin.__version__,
-        "vpf_qp": vpf_qp.__version__,
-        "qp": solvers.default(),
-        "commit": commit,
-    }
-
-
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
     ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
@@ -708,7 +681,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--seed", type=int, default=0, help="first scenario seed of each robot")
-    parser.add_argument("--jobs", type=int, default=2, help="worker processes")
+    sweep.add_executor_arguments(parser)
     parser.add_argument("--out", type=Path, default=RESULTS, help="directory of safety.md and safety.csv")
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
     parser.add_argument("--retreat-derate", type=float, default=None,
@@ -721,24 +694,21 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"unknown methods {unknown}; expected some of {list(METHODS)}")
     tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
     start = time.perf_counter()
-    runs: list[Run] = []
-    with multiprocessing.Pool(args.jobs) as pool:
-        for i, result in enumerate(pool.imap_unordered(evaluate, tasks, chunksize=1)):
-            runs.extend(result)
-            if (i + 1) % max(1, len(tasks) // 20) == 0:
-                print(f"{i + 1}/{len(tasks)} scenarios, {time.perf_counter() - start:.0f} s", flush=True)
+    results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
+                             note=lambda task: f"{task[0]} seed {task[1]}")
+    runs: list[Run] = [run for result in results for run in result]
     wall = time.perf_counter() - start
-    env = environment()
+    env = bench.environment()
     table, rows = tables(runs, robots, methods)
     per_scenario = wall / max(len(tasks), 1)
     full_hours = per_scenario * 10000 * len(robots) / 3600.0
     cpu = sum(r.seconds for r in runs)
     header = [
         "# Monte Carlo safety suite (benchmarks/safety.py)", "",
-        f"{env['date']}, {env['machine']}; Python {env['python']}, numpy {env['numpy']}, pinocchio {env['pinocchio']}, "
-        f"vpf_qp {env['vpf_qp']} ({env['commit']}), default QP backend {env['qp']}.", "",
+        f"{env['date']}, {env['machine']}, load average {env['load average (1, 5, 15 min)']}; Python {env['python']}; "
+        f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}.", "",
         f"`python benchmarks/safety.py --per-robot {args.per_robot} --robots {args.robots} --seed {args.seed} "
-        f"--jobs {args.jobs} --methods {','.join(methods)}"
+        f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
         f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
         f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {cpu:.0f} s of runs). "
         f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here.", "",

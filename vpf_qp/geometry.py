@@ -11,7 +11,7 @@ per-step distance computation (:mod:`vpf_qp.distance`) reads.
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np

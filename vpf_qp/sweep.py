@@ -210,7 +210,7 @@ def _map_dask(function, items, scheduler, n_workers, threads_per_worker, process
         client, cluster = Client(scheduler), None
     else:
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=processes,
-                               dashboard_address=None)
+                               dashboard_address=":0")
         client = Client(cluster)
     try:
         # pure=False: two equal items are two runs (their timings differ), not one cached result.
