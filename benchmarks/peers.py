@@ -260,9 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     ax.scatter([r["step_p99_us"] for r in done], [r["controller"] for r in done], marker="|", s=200, color="k", label="p99", zorder=3)
     ax.set_xlabel("control step, wall clock (µs)")
     ax.legend()
-    fig.tight_layout()
-    fig.savefig(args.out / "peers.png", dpi=120)
-    plt.close(fig)
+    bench.save_chart(fig, args.out / "peers.png")
     print(md.read_text())
     print(f"Wrote {md}, {csv_path}, {args.out / 'peers.png'}")
     return 0

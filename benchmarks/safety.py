@@ -659,9 +659,7 @@ def protective_stop_figure(path: Path, robot_name: str = "mico2", seed: int = 56
     axes[-1].set_xlabel("time (s)")
     axes[0].set_title(f"{robot_name} seed {seed}, QP + SSM: frames captured in [{gap[0]}, {gap[1]}) s lost "
                       "(grey); protective stop (red)", fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    bench.save_chart(fig, path, dpi=110)
     return record
 
 

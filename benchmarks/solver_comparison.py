@@ -100,10 +100,7 @@ def chart(table: list[dict], path: Path) -> Path:
     ax_g.set_xticks(x, names, rotation=30, ha="right")
     ax_g.set_ylabel(f"shifted geometric mean / best (shift {SHIFT * 1e6:g} µs)")
     ax_g.set_title("Relative speed (1 = fastest)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return bench.save_chart(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -239,10 +239,7 @@ def chart(rows: list[dict], by_count: list[dict], path: Path) -> Path:
     ax_n.set_ylim(bottom=0)
     ax_n.set_title(f"Mico2, {solvers.default()}")
     ax_n.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return bench.save_chart(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -273,6 +273,19 @@ def markdown_table(rows: Sequence[Mapping[str, object]], columns: Sequence[tuple
     return "\n".join(lines)
 
 
+def save_chart(fig, path: Path, dpi: int = 120) -> Path:
+    """Lay out a report's matplotlib ``fig``, write it to ``path`` (PNG, its folder made if
+    needed) and close it; returns ``path``. pyplot is imported here, not with the module, so
+    that the control step never loads it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def write_report(path: Path, title: str, env: Mapping[str, str], sections: Sequence[tuple[str, str]],
                  rows: Sequence[Mapping[str, object]]) -> tuple[Path, Path]:
     """``path``.md (title, environment, then each (heading, Markdown) section) and ``path``.csv
