@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import functools
-import importlib.util
 
 import numpy as np
 import pytest
 
 from vpf_qp import sweep
 from vpf_qp.errors import InputError, UnknownNameError
+
+needs_dask = pytest.mark.skipif(not sweep.dask_available(), reason='dask.distributed is not installed (pip install "dask[distributed]")')
 
 TASKS = [
     sweep.Task("mico2", 0, planner={"solver": "daqp_native", "oscillation": "virtual_target"}, duration=1.0),
@@ -37,14 +38,14 @@ def test_serial_is_repeatable(serial):
     np.testing.assert_equal([sweep.comparable(r) for r in sweep.run(TASKS[:1], progress=False)], [sweep.comparable(serial[0])])
 
 
-@pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason='dask.distributed is not installed (pip install "dask[distributed]")')
+@needs_dask
 def test_dask_local_cluster_gives_the_serial_rows(serial):
     rows = sweep.run(TASKS, "dask", n_workers=1, threads_per_worker=2, processes=False, progress=False)
     np.testing.assert_equal([sweep.comparable(r) for r in rows], [sweep.comparable(r) for r in serial])
     assert all(set(sweep.TIMING_KEYS) <= set(r) for r in rows)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason='dask.distributed is not installed (pip install "dask[distributed]")')
+@needs_dask
 def test_map_runs_keeps_the_items_order_on_a_process_cluster():
     """Any picklable function, here on worker processes: results in the items' order."""
     items = list(range(12))
