@@ -184,7 +184,9 @@ def _checked(
     if max(float((lb - x).max()), float((x - ub).max())) > FEASIBILITY_TOLERANCE:
         return None
     dq = np.minimum(np.maximum(x, lb), ub)
-    residual, active = max(0.0, float((lb - dq).max()), float((dq - ub).max())), ()
+    # The clipped command meets every bound, except where a bound pair is crossed (lb > ub):
+    # there it sits on ub, lb - ub short of lb. One reduction gives that residual.
+    residual, active = max(0.0, float((lb - ub).max())), ()
     if problem.G is not None:
         margin = problem.G @ dq - problem.h
         residual = max(residual, float(margin.max()))
