@@ -11,10 +11,11 @@ from __future__ import annotations
 import ctypes
 import math
 
+import numba
 import numpy as np
 import pinocchio as pin
 
-from vpf_qp.errors import ConfigError
+from vpf_qp.errors import ConfigError, InputError
 from vpf_qp.validation import as_finite_array, as_vector
 
 from .envelope import CapsuleSpec
@@ -156,7 +157,8 @@ class Robot:
         for k, j in enumerate(joint_ids):
             for s in model.supports[j][1:]:
                 support[k, model.joints[s].idx_v] = 1.0
-        self._cap_support = support[:, None, :]
+        self._support = support
+        self._support.setflags(write=False)
 
     # -- configuration -------------------------------------------------------------------
     def _checked(self, name: str, q) -> np.ndarray:
@@ -266,19 +268,25 @@ class Robot:
         ``points[i]`` is taken as rigidly attached to the link of capsule ``capsule_index[i]``;
         row block i maps joint velocities (rad/s) to that point's world velocity (m/s).
         With ``data.J`` the world-frame (origin) Jacobian, J_p = J_lin + J_ang x p, masked to
-        the joints that move the link.
+        the joints that move the link (:func:`point_jacobian_into`).
         """
         pts = np.asarray(points, dtype=_F64).reshape(-1, 3)
-        m = pts.shape[0]
-        if out is None:
-            out = np.empty((m, 3, self.nv))
-        flat = out.reshape(m, 3 * self.nv)
-        # J_ang x p = sum_k p_k (J_ang x e_k), the (3, 3 nv) table made by update
-        np.dot(pts, self._cross, out=flat)
-        np.add(flat, self._jlin, out=flat)
         idx = np.asarray(capsule_index, dtype=np.intp).reshape(-1)
-        out *= self._cap_support[idx]
+        if idx.shape[0] != pts.shape[0] or (idx.size and not 0 <= idx.min() <= idx.max() < self.num_capsules):
+            raise InputError(
+                f"capsule_index: expected {pts.shape[0]} capsule indices in [0, {self.num_capsules}), got {idx.tolist()}"
+            )
+        if out is None:
+            out = np.empty((pts.shape[0], 3, self.nv))
+        _point_jacobians(self._cross, self._jlin, self._support, idx, pts, out)
         return out
+
+    def point_jacobian_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """After ``update``: what :func:`point_jacobian_into` reads, for compiled callers that
+        build point Jacobians themselves: the cross-product table (3, 3 nv), the linear part
+        (3 nv,) and the (K, nv) mask of the joints that move each capsule. Live views; do not
+        write to them."""
+        return self._cross, self._jlin, self._support
 
     # -- public, validating, allocating forms ---------------------------------------------
     def ee_position(self, q) -> np.ndarray:
@@ -304,3 +312,22 @@ class Robot:
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, nv={self.nv}, capsules={self.num_capsules})"
+
+
+@numba.njit(cache=True, nogil=True)
+def point_jacobian_into(cross: np.ndarray, linear: np.ndarray, support: np.ndarray, point: np.ndarray, out: np.ndarray) -> None:
+    """``out`` (3, nv) = the translational Jacobian (m/s per rad/s) of world ``point`` (3,) m
+    on a link: ``J_lin + J_ang x p`` with the tables of :meth:`Robot.point_jacobian_tables`
+    (``cross`` (3, 3 nv): row k holds ``J_ang x e_k``; ``linear`` (3 nv,)), times the link's
+    joint mask ``support`` (nv,)."""
+    nv = out.shape[1]
+    for i in range(3):
+        for j in range(nv):
+            c = i * nv + j
+            out[i, j] = (linear[c] + point[0] * cross[0, c] + point[1] * cross[1, c] + point[2] * cross[2, c]) * support[j]
+
+
+@numba.njit(cache=True, nogil=True)
+def _point_jacobians(cross, linear, support, capsule_index, points, out) -> None:
+    for n in range(points.shape[0]):
+        point_jacobian_into(cross, linear, support[capsule_index[n]], points[n], out[n])

@@ -297,15 +297,3 @@ def pair_rates(normal: np.ndarray, jacobian: np.ndarray, obstacle_velocity: np.n
     rate = np.matmul(normal[:, None, :], jacobian)[:, 0, :]
     approach = (normal * obstacle_velocity).sum(axis=1)
     return rate, approach
-
-
-def moving_within(distance: np.ndarray, velocity_a: np.ndarray, velocity_b: np.ndarray, reach: float) -> np.ndarray:
-    """(K, M) bool: pairs closer than ``reach`` (m) whose obstacle moves.
-
-    ``distance`` (K, M) link-to-obstacle distances (m); ``velocity_a``, ``velocity_b`` (M, 3)
-    the obstacles' end velocities (m/s, world). Only moving obstacles are examined farther out
-    than ``d_influence``: a static one closes a gap only by the arm's own motion, at the task's
-    speeds (a few cm/s to 0.05 m/s), which the damper covers; a person closes it at up to 2 m/s.
-    """
-    moving = np.any(velocity_a != 0.0, axis=1) | np.any(velocity_b != 0.0, axis=1)
-    return (distance < reach) & moving[None, :]

@@ -32,10 +32,10 @@ from .limits import (
     JointVelocityLimit,
     LinkDistanceLimit,
     intersect_by_priority,
-    moving_within,
-    pair_rates,
 )
 from .oscillation import OscillationMonitor
+from .pairs import Pairs
+from .pairs import gather as gather_pairs
 from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
 from .tracking import SkeletonTracker
 from .validation import as_finite_array, as_time
@@ -171,32 +171,6 @@ class _State:
 
 
 @dataclass(frozen=True)
-class _Pairs:
-    """The step's (link capsule, obstacle) pairs within reach of the fields or the dampers.
-
-    ``links``, ``obstacles`` (m,) indices; ``index`` (K, M) the pair number of each (link,
-    obstacle), -1 for pairs out of reach; ``distance`` (m,) m; ``normal`` (m, 3);
-    ``jacobian`` (m, 3, nv) of the arm's closest points; ``v_obs`` (m, 3) obstacle velocity at
-    its closest point; ``rate`` (m, nv) the rows n^T J (each pair distance's rate per joint
-    velocity, m/s per rad/s) and ``approach`` (m,) n^T v_obs (how fast each obstacle closes the
-    gap by itself, m/s); ``all_normals``, ``all_points`` the (K, M, 3) normals and closest link
-    points of every pair.
-    """
-
-    links: np.ndarray
-    obstacles: np.ndarray
-    index: np.ndarray
-    distance: np.ndarray
-    normal: np.ndarray
-    jacobian: np.ndarray
-    v_obs: np.ndarray
-    rate: np.ndarray
-    approach: np.ndarray
-    all_normals: np.ndarray
-    all_points: np.ndarray
-
-
-@dataclass(frozen=True)
 class _Resolved:
     dq: np.ndarray
     resolution: qp.Resolution
@@ -263,6 +237,7 @@ class Planner:
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
         self._monitor = OscillationMonitor(self.config)
         self._distances = None  # capsule_distances workspace
+        self._pair_workspace = None  # gather_pairs workspace
         # The step's QP and the look-ahead's predicted ones live in separate workspaces, so
         # that the look-ahead never overwrites the step's problem.
         self._qp_workspace = qp.Workspace(nv)
@@ -457,39 +432,19 @@ class Planner:
         return separation, protective, scale
 
     # ------------------------------------------------------------------ resolution
-    def _pairs(self, distances, obstacle_set) -> _Pairs:
-        """The (link capsule, obstacle) pairs within reach of the fields or the dampers."""
-        reach = max(self.config.d_influence, self.config.d_f)
-        within = distances.distance < reach
-        if self.distance_limit.predictive:  # a moving obstacle's braking bound can bind farther out
-            within |= moving_within(distances.distance, obstacle_set.velocity_a, obstacle_set.velocity_b, self.config.predictive_reach)
-        # Flat (K M) pair numbers: one index array per gather instead of two.
-        flat = within.reshape(-1).nonzero()[0]
-        links, obstacles = np.divmod(flat, distances.distance.shape[1])
-        index = np.full(distances.distance.shape, -1, dtype=np.intp)
-        index.reshape(-1)[flat] = np.arange(flat.size)
-        t = distances.t_obstacle.reshape(-1)[flat][:, None]
-        velocity_a = obstacle_set.velocity_a[obstacles]
-        v_obs = velocity_a + t * (obstacle_set.velocity_b[obstacles] - velocity_a)
-        normal = distances.normal.reshape(-1, 3)[flat]
-        jacobian = self.robot.point_jacobians(links, distances.point_link.reshape(-1, 3)[flat])
-        rate, approach = pair_rates(normal, jacobian, v_obs)
-        return _Pairs(
-            links=links,
-            obstacles=obstacles,
-            index=index,
-            distance=distances.distance.reshape(-1)[flat],
-            normal=normal,
-            jacobian=jacobian,
-            v_obs=v_obs,
-            rate=rate,
-            approach=approach,
-            all_normals=distances.normal,
-            all_points=distances.point_link,
+    def _pairs(self, distances, obstacle_set) -> Pairs:
+        """The (link capsule, obstacle) pairs within reach of the fields or the dampers; with
+        the braking bound on, moving obstacles' pairs out to ``predictive_reach`` too, since
+        their bound can bind farther out than ``d_influence``."""
+        config = self.config
+        moving_reach = config.predictive_reach if self.distance_limit.predictive else -math.inf
+        pairs, self._pair_workspace = gather_pairs(
+            self.robot, distances, obstacle_set, max(config.d_influence, config.d_f), moving_reach, self._pair_workspace
         )
+        return pairs
 
     def _resolve(
-        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: _Pairs, pair_distance, goal, workspace: qp.Workspace
+        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace
     ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
@@ -543,7 +498,7 @@ class Planner:
         return terms
 
     # ------------------------------------------------------------------ oscillation handling
-    def _lookahead(self, q, dq, dt, J_ee, omega_att, pose, goal, pairs: _Pairs) -> list[float]:
+    def _lookahead(self, q, dq, dt, J_ee, omega_att, pose, goal, pairs: Pairs) -> list[float]:
         """The paper's look-ahead: the end effector's nearest obstacle distance (m) over the
         next ``lookahead_steps`` steps.
 
@@ -572,7 +527,7 @@ class Planner:
                 break
         return nearest
 
-    def _lookahead_reach(self, dq, dt, pairs: _Pairs) -> float:
+    def _lookahead_reach(self, dq, dt, pairs: Pairs) -> float:
         """How far (m) any pair distance can move over the look-ahead: the steps' horizon times
         the fastest closing rate now plus what one acceleration budget per step can add
         (every pair rate is linear in dq, and dq changes by at most ddq_max dt a step)."""
