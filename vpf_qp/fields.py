@@ -46,6 +46,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import numba
 import numpy as np
 import pinocchio as pin
 
@@ -206,6 +207,44 @@ def _distance_range(config: PlannerConfig) -> tuple[float, float]:
     return 0.5 * min(config.d_s, math.sqrt(config.beta / config.v_rep_max)), config.d_f
 
 
+@numba.njit(cache=True, nogil=True)
+def _improved_speed(d: float, d_s: float, d_f: float, beta: float, v_rep_max: float, lo: float, hi: float) -> float:
+    """Eq. 3 at one distance (see :func:`repulsion_speed`; ``lo``, ``hi`` from :func:`_distance_range`)."""
+    # Buffer gain sin((1 - (d - d_s)/(d_f - d_s)) pi/2) = sin((d_f - d) pi / (2 (d_f - d_s))), its
+    # phase clamped to [0, pi/2]: 1 inside d_s, exactly 0 from d_f on (also for d = inf).
+    phase = max(min((d_f - d) * (_HALF_PI / (d_f - d_s)), _HALF_PI), 0.0)
+    clamped = max(min(d, hi), lo)
+    return min(math.sin(phase) / (clamped * clamped) * beta, v_rep_max)
+
+
+@numba.njit(cache=True, nogil=True)
+def _traditional_speed(d: float, d_s: float, d_f: float, beta: float, v_rep_max: float, lo: float, hi: float) -> float:
+    """The traditional repulsion at one distance (see :func:`traditional_repulsion_speed`)."""
+    if d > d_f:
+        return 0.0
+    clamped = max(min(d, hi), lo)
+    return min(beta / (clamped * clamped), v_rep_max)
+
+
+_SPEED_SIGNATURE = ["float64(float64, float64, float64, float64, float64, float64, float64)"]
+# The same scalar code as numpy ufuncs, for arrays of any shape.
+_improved_speed_ufunc = numba.vectorize(_SPEED_SIGNATURE, cache=True)(_improved_speed.py_func)
+_traditional_speed_ufunc = numba.vectorize(_SPEED_SIGNATURE, cache=True)(_traditional_speed.py_func)
+
+
+def _speed_parameters(config: PlannerConfig) -> tuple[float, float, float, float, float, float]:
+    """``d_s, d_f, beta, v_rep_max, lo, hi``: the scalar speed kernels' parameters."""
+    return (config.d_s, config.d_f, config.beta, config.v_rep_max, *_distance_range(config))
+
+
+def _evaluate(ufunc, d, config: PlannerConfig, out: np.ndarray | None):
+    d = np.asarray(d, dtype=float)
+    if out is None:
+        out = np.empty(d.shape)
+    ufunc(d, *_speed_parameters(config), out=out)
+    return float(out) if out.ndim == 0 else out
+
+
 def repulsion_speed(d, config: PlannerConfig, out: np.ndarray | None = None):
     """Repulsive speed (m/s) at surface distance ``d`` (m) from an obstacle (Eq. 3), vectorised.
 
@@ -217,24 +256,7 @@ def repulsion_speed(d, config: PlannerConfig, out: np.ndarray | None = None):
     and ``d_f``. Returns an array of ``d``'s shape (into ``out`` when given), or a float for a
     scalar ``d``.
     """
-    d = np.asarray(d, dtype=float)
-    if out is None:
-        out = np.empty(d.shape)
-    # Buffer gain sin((1 - (d - d_s)/(d_f - d_s)) pi/2) = sin((d_f - d) pi / (2 (d_f - d_s))), its
-    # phase clamped to [0, pi/2]: 1 inside d_s, exactly 0 from d_f on (also for d = inf).
-    np.subtract(config.d_f, d, out=out)
-    out *= _HALF_PI / (config.d_f - config.d_s)
-    np.minimum(out, _HALF_PI, out=out)
-    np.maximum(out, 0.0, out=out)
-    np.sin(out, out=out)
-    lo, hi = _distance_range(config)
-    dd = np.maximum(d, lo, out=np.empty(d.shape))
-    np.minimum(dd, hi, out=dd)
-    np.multiply(dd, dd, out=dd)
-    np.divide(out, dd, out=out)
-    out *= config.beta
-    np.minimum(out, config.v_rep_max, out=out)
-    return float(out) if out.ndim == 0 else out
+    return _evaluate(_improved_speed_ufunc, d, config, out)
 
 
 def repulsive_velocity(distance, normal, config: PlannerConfig, out: np.ndarray | None = None) -> np.ndarray:
@@ -284,17 +306,7 @@ def traditional_repulsion_speed(d, config: PlannerConfig, out: np.ndarray | None
     change the paper's buffer removes. Finite (the cap) for ``d <= 0``. Returns an array of
     ``d``'s shape (into ``out`` when given), or a float for a scalar ``d``.
     """
-    d = np.asarray(d, dtype=float)
-    if out is None:
-        out = np.empty(d.shape)
-    lo, hi = _distance_range(config)
-    np.maximum(d, lo, out=out)
-    np.minimum(out, hi, out=out)
-    out *= out
-    np.divide(config.beta, out, out=out)
-    np.minimum(out, config.v_rep_max, out=out)
-    np.copyto(out, 0.0, where=d > config.d_f)
-    return float(out) if out.ndim == 0 else out
+    return _evaluate(_traditional_speed_ufunc, d, config, out)
 
 
 # --------------------------------------------------------------------------------------------
@@ -338,50 +350,59 @@ def combine_repulsion(
     K, M = distance.shape
     if K == 0 or M == 0:
         return _empty_targets()
-    nearest = np.argmin(distance, axis=0)  # (M,) capsule nearest to each obstacle
-    d_near = distance[nearest, np.arange(M)]
-    # Both fields vanish beyond d_f: most steps end here, before any field is evaluated.
-    active = (d_near <= config.d_f).nonzero()[0]
-    if active.size == 0:
-        return _empty_targets()
-    speed_fn = repulsion_speed if field == "improved" else traditional_repulsion_speed
-    speed = speed_fn(d_near[active], config)
-    acting = speed > 0.0
-    active, speed = active[acting], speed[acting]
-    if active.size == 0:
-        return _empty_targets()
-    caps = nearest[active]
-    d_act = d_near[active]
-    v_obs = normal[caps, active] * speed[:, None]
-    if active.size == 1:  # one obstacle acting: nothing to combine
-        velocity = v_obs
-        norm = math.sqrt(float(velocity[0] @ velocity[0]))
-        if norm > config.v_rep_max:
-            velocity = velocity * (config.v_rep_max / norm)
-        return RepulsionTargets(
-            capsule=caps, point=point_link[caps, active], velocity=velocity, distance=d_act, obstacle=active
-        )
-    # Sort by capsule, then distance: each capsule's run starts with its nearest obstacle.
-    order = np.lexsort((d_act, caps))
-    caps_sorted = caps[order]
-    starts_mask = np.empty(caps_sorted.size, dtype=bool)
-    starts_mask[0] = True
-    np.not_equal(caps_sorted[1:], caps_sorted[:-1], out=starts_mask[1:])
-    starts = starts_mask.nonzero()[0]
-    velocity = np.add.reduceat(v_obs[order], starts, axis=0)
-    norms = np.sqrt((velocity * velocity).sum(axis=1))
-    if norms.max() > config.v_rep_max:
-        over = norms > config.v_rep_max
-        velocity[over] *= (config.v_rep_max / norms[over])[:, None]
-    first = order[starts]
-    capsule = caps_sorted[starts]
-    return RepulsionTargets(
-        capsule=capsule,
-        point=point_link[capsule, active[first]],
-        velocity=velocity,
-        distance=d_act[first],
-        obstacle=active[first],
+    capsule, point, velocity, nearest, obstacle = _combine(
+        distance, normal, point_link, field == "improved", *_speed_parameters(config)
     )
+    return RepulsionTargets(capsule=capsule, point=point, velocity=velocity, distance=nearest, obstacle=obstacle)
+
+
+@numba.njit(cache=True, nogil=True)
+def _combine(distance, normal, point_link, improved, d_s, d_f, beta, v_rep_max, lo, hi):
+    """The rule of the module docstring in one pass over the obstacles, then one over the
+    capsules (so the rows come ordered by capsule); ties go to the lower index."""
+    K, M = distance.shape
+    velocity = np.zeros((K, 3))
+    nearest = np.full(K, np.inf)  # per capsule: its nearest acting obstacle's distance, index
+    source = np.full(K, -1)
+    for m in range(M):
+        k = 0
+        for j in range(1, K):
+            if distance[j, m] < distance[k, m]:
+                k = j
+        d = distance[k, m]
+        if not d <= d_f:  # both fields vanish beyond d_f (and NaN acts on nothing)
+            continue
+        if improved:
+            speed = _improved_speed(d, d_s, d_f, beta, v_rep_max, lo, hi)
+        else:
+            speed = _traditional_speed(d, d_s, d_f, beta, v_rep_max, lo, hi)
+        if not speed > 0.0:
+            continue
+        for i in range(3):
+            velocity[k, i] += normal[k, m, i] * speed
+        if d < nearest[k]:
+            nearest[k], source[k] = d, m
+    count = 0
+    for k in range(K):
+        count += source[k] >= 0
+    capsule = np.empty(count, dtype=np.intp)
+    obstacle = np.empty(count, dtype=np.intp)
+    point = np.empty((count, 3))
+    out_velocity = np.empty((count, 3))
+    out_distance = np.empty(count)
+    n = 0
+    for k in range(K):
+        m = source[k]
+        if m < 0:
+            continue
+        norm = math.sqrt(velocity[k, 0] ** 2 + velocity[k, 1] ** 2 + velocity[k, 2] ** 2)
+        scale = v_rep_max / norm if norm > v_rep_max else 1.0
+        for i in range(3):
+            out_velocity[n, i] = velocity[k, i] * scale
+            point[n, i] = point_link[k, m, i]
+        capsule[n], obstacle[n], out_distance[n] = k, m, nearest[k]
+        n += 1
+    return capsule, point, out_velocity, out_distance, obstacle
 
 
 def _empty_targets() -> RepulsionTargets:
