@@ -73,12 +73,11 @@ def gather(
     k, m = distances.shape
     if workspace is None or workspace.shape != (k, m) or workspace.rate.shape[1] != robot.nv:
         workspace = PairWorkspace(k, m, robot.nv)
-    moving = (obstacles.velocity_a != 0.0).any(axis=1) | (obstacles.velocity_b != 0.0).any(axis=1)
     cross, linear, support = robot.point_jacobian_tables()
     ws = workspace
     count = _gather(
         distances.distance, distances.t_obstacle, distances.normal, distances.point_link,
-        obstacles.velocity_a, obstacles.velocity_b, moving, reach, moving_reach, cross, linear, support,
+        obstacles.velocity_a, obstacles.velocity_b, reach, moving_reach, cross, linear, support,
         ws.index, ws.links, ws.obstacles, ws.distance, ws.jacobian, ws.rate, ws.approach,
     )
     pairs = Pairs(
@@ -91,7 +90,7 @@ def gather(
 
 @numba.njit(cache=True, nogil=True)
 def _gather(
-    distance, t_obstacle, normal, point_link, velocity_a, velocity_b, moving, reach, moving_reach,
+    distance, t_obstacle, normal, point_link, velocity_a, velocity_b, reach, moving_reach,
     cross, linear, support, index, links, obstacles, pair_distance, jacobian, rate, approach,
 ) -> int:
     """Fill the first ``count`` pair rows and ``index``; returns ``count``.
@@ -100,6 +99,11 @@ def _gather(
     velocity at its closest point interpolates its end velocities at ``t_obstacle``.
     """
     nv = rate.shape[1]
+    moving = np.empty(distance.shape[1], dtype=np.bool_)
+    for m in range(distance.shape[1]):
+        moving[m] = False
+        for i in range(3):
+            moving[m] |= velocity_a[m, i] != 0.0 or velocity_b[m, i] != 0.0
     count = 0
     for k in range(distance.shape[0]):
         for m in range(distance.shape[1]):
