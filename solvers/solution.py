@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numba
 import numpy as np
 
 if TYPE_CHECKING:
@@ -57,9 +59,27 @@ def has_nan_data(problem: Problem) -> bool:
     ``h``, ``lb`` and ``ub`` may be infinite (an absent bound); every other entry must be finite.
     """
     for matrix in (problem.P, problem.q, problem.G, problem.A, problem.b):
-        if matrix is not None and not np.isfinite(matrix).all():
+        if matrix is not None and not _all_finite(np.asarray(matrix, dtype=np.float64).reshape(-1)):
             return True
     for bound in (problem.h, problem.lb, problem.ub):
-        if bound is not None and np.isnan(bound).any():
+        if bound is not None and _any_nan(np.asarray(bound, dtype=np.float64).reshape(-1)):
+            return True
+    return False
+
+
+# Compiled scans: numpy's isfinite(...).all() is two calls and a temporary per array, several
+# microseconds on every solve for arrays of a few dozen entries.
+@numba.njit(cache=True, nogil=True)
+def _all_finite(values: np.ndarray) -> bool:
+    for value in values:
+        if not math.isfinite(value):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_nan(values: np.ndarray) -> bool:
+    for value in values:
+        if math.isnan(value):
             return True
     return False

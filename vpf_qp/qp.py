@@ -14,9 +14,11 @@ acceleration limits.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+import numba
 import numpy as np
 import qpsolvers
 
@@ -180,17 +182,41 @@ def _checked(
     hard problem and its active rows come from one product ``G dq``. ``rows=False`` accepts a
     relaxed problem's answer whatever its distance rows (their excess is the reported slack).
     """
-    lb, ub = problem.lb, problem.ub
-    if max(float((lb - x).max()), float((x - ub).max())) > FEASIBILITY_TOLERANCE:
+    G, h = (problem.G, problem.h) if problem.G is not None else (_NO_ROWS, _NO_BOUNDS)
+    dq = np.empty(x.shape[0])
+    active = np.empty(h.shape[0], dtype=np.intp)
+    within, residual, count = _check_answer(x, problem.lb, problem.ub, G, h, FEASIBILITY_TOLERANCE, dq, active)
+    if not within or (rows and not residual <= FEASIBILITY_TOLERANCE):  # also rejects NaN
         return None
-    dq = np.minimum(np.maximum(x, lb), ub)
+    return Resolution(dq, status, fallback, residual, solve_time, tuple(active[:count].tolist()), slack)
+
+
+_NO_ROWS, _NO_BOUNDS = np.empty((0, 0)), np.empty(0)
+
+
+@numba.njit(cache=True, nogil=True)
+def _check_answer(x, lb, ub, G, h, tolerance, dq, active) -> tuple[bool, float, int]:
+    """``x`` within ``tolerance`` of the bounds; ``dq`` <- ``x`` clipped onto them; the clipped
+    command's residual against the bounds and the rows ``G dq <= h``; ``active`` <- the rows
+    within ``tolerance`` of their bound (their count is returned). NaN in ``x`` is outside."""
+    within = True
     # The clipped command meets every bound, except where a bound pair is crossed (lb > ub):
-    # there it sits on ub, lb - ub short of lb. One reduction gives that residual.
-    residual, active = max(0.0, float((lb - ub).max())), ()
-    if problem.G is not None:
-        margin = problem.G @ dq - problem.h
-        residual = max(residual, float(margin.max()))
-        if rows and not residual <= FEASIBILITY_TOLERANCE:  # also rejects NaN
-            return None
-        active = tuple((margin > -FEASIBILITY_TOLERANCE).nonzero()[0].tolist())
-    return Resolution(dq, status, fallback, residual, solve_time, active, slack)
+    # there it sits on ub, lb - ub short of lb.
+    residual = 0.0
+    for j in range(x.shape[0]):
+        if not (x[j] - ub[j] <= tolerance and lb[j] - x[j] <= tolerance):
+            within = False
+        dq[j] = min(max(x[j], lb[j]), ub[j])
+        residual = max(residual, lb[j] - ub[j])
+    count = 0
+    nan = False
+    for r in range(G.shape[0]):
+        margin = -h[r]
+        for j in range(x.shape[0]):
+            margin += G[r, j] * dq[j]
+        nan |= math.isnan(margin)
+        residual = max(residual, margin)
+        if margin > -tolerance:
+            active[count] = r
+            count += 1
+    return within, math.nan if nan else residual, count
