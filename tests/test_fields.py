@@ -477,6 +477,28 @@ def test_obstacles_on_the_same_capsule_add_and_the_sum_is_capped():
     assert np.allclose(np.linalg.norm(t.velocity, axis=1), [c.v_rep_max, c.v_rep_max])
 
 
+def test_pushes_that_cancel_exactly_leave_no_control_point():
+    c = PlannerConfig()
+    distance, normal, point = layout([[0.11, 0.11, 0.12], [0.5, 0.5, 0.5]])
+    normal[0, 1] = [-1.0, 0.0, 0.0]  # the same distance on both sides of the link
+    normal[0, 2] = [0.0, 0.0, 1.0]
+    t = combine_repulsion(distance, normal, point, c)
+    assert np.allclose(t.velocity, [[0.0, 0.0, repulsion_speed(0.12, c)]])
+    distance[0, 2] = 0.5  # with nothing else acting there is no row (and no 0/0 direction)
+    t = combine_repulsion(distance, normal, point, c)
+    assert t.capsule.shape == (0,) and t.speed.shape == (0,)
+
+
+@FAST
+@given(configs(), st.lists(st.floats(-0.05, 0.4), min_size=6, max_size=6), unit_vectors(), unit_vectors())
+def test_reported_speeds_are_the_velocity_norms(c, ds, n1, n2):
+    distance, normal, point = layout(np.reshape(ds, (3, 2)) * c.d_f / 0.15)
+    normal[:, 0], normal[:, 1] = n1, n2
+    t = combine_repulsion(distance, normal, point, c)
+    assert np.allclose(t.speed, np.linalg.norm(t.velocity, axis=1), rtol=1e-12, atol=0.0)
+    assert np.all(t.speed > 0.0) and np.all(t.speed <= c.v_rep_max * (1 + 1e-12))
+
+
 def test_combination_with_nothing_in_range_or_no_obstacles():
     c = PlannerConfig()
     for distance in ([[0.5, 0.2]], np.empty((3, 0)), np.empty((0, 2))):

@@ -321,8 +321,9 @@ class RepulsionTargets:
     ``capsule`` (n,) int: index of the link capsule; ``point`` (n, 3): the control point (world,
     m), the capsule's closest point to the nearest obstacle acting on it; ``velocity`` (n, 3):
     the summed, capped repulsive velocity (world, m/s); ``distance`` (n,): surface distance to
-    that nearest obstacle (m); ``obstacle`` (n,) int: its index. Only capsules with a nonzero
-    repulsion appear, ordered by capsule index.
+    that nearest obstacle (m); ``obstacle`` (n,) int: its index; ``speed`` (n,): the norm of
+    ``velocity`` (m/s), > 0. Only capsules with a nonzero repulsion appear (obstacles whose
+    pushes cancel exactly leave none), ordered by capsule index.
     """
 
     capsule: np.ndarray
@@ -330,6 +331,7 @@ class RepulsionTargets:
     velocity: np.ndarray
     distance: np.ndarray
     obstacle: np.ndarray
+    speed: np.ndarray
 
 
 def combine_repulsion(
@@ -350,10 +352,12 @@ def combine_repulsion(
     K, M = distance.shape
     if K == 0 or M == 0:
         return _empty_targets()
-    capsule, point, velocity, nearest, obstacle = _combine(
+    capsule, point, velocity, nearest, obstacle, speed = _combine(
         distance, normal, point_link, field == "improved", *_speed_parameters(config)
     )
-    return RepulsionTargets(capsule=capsule, point=point, velocity=velocity, distance=nearest, obstacle=obstacle)
+    return RepulsionTargets(
+        capsule=capsule, point=point, velocity=velocity, distance=nearest, obstacle=obstacle, speed=speed
+    )
 
 
 @numba.njit(cache=True, nogil=True)
@@ -382,27 +386,28 @@ def _combine(distance, normal, point_link, improved, d_s, d_f, beta, v_rep_max, 
             velocity[k, i] += normal[k, m, i] * speed
         if d < nearest[k]:
             nearest[k], source[k] = d, m
+    norms = np.sqrt(velocity[:, 0] ** 2 + velocity[:, 1] ** 2 + velocity[:, 2] ** 2)
     count = 0
     for k in range(K):
-        count += source[k] >= 0
+        count += source[k] >= 0 and norms[k] > 0.0
     capsule = np.empty(count, dtype=np.intp)
     obstacle = np.empty(count, dtype=np.intp)
     point = np.empty((count, 3))
     out_velocity = np.empty((count, 3))
     out_distance = np.empty(count)
+    out_speed = np.empty(count)
     n = 0
     for k in range(K):
         m = source[k]
-        if m < 0:
+        if m < 0 or not norms[k] > 0.0:
             continue
-        norm = math.sqrt(velocity[k, 0] ** 2 + velocity[k, 1] ** 2 + velocity[k, 2] ** 2)
-        scale = v_rep_max / norm if norm > v_rep_max else 1.0
+        speed = min(norms[k], v_rep_max)
         for i in range(3):
-            out_velocity[n, i] = velocity[k, i] * scale
+            out_velocity[n, i] = velocity[k, i] * (speed / norms[k]) if norms[k] > v_rep_max else velocity[k, i]
             point[n, i] = point_link[k, m, i]
-        capsule[n], obstacle[n], out_distance[n] = k, m, nearest[k]
+        capsule[n], obstacle[n], out_distance[n], out_speed[n] = k, m, nearest[k], speed
         n += 1
-    return capsule, point, out_velocity, out_distance, obstacle
+    return capsule, point, out_velocity, out_distance, obstacle, out_speed
 
 
 def _empty_targets() -> RepulsionTargets:
@@ -412,4 +417,5 @@ def _empty_targets() -> RepulsionTargets:
         velocity=np.empty((0, 3)),
         distance=np.empty(0),
         obstacle=np.empty(0, dtype=np.intp),
+        speed=np.empty(0),
     )

@@ -367,7 +367,7 @@ class Planner:
             goal_angle=goal_angle,
             repulsion_active=bool(repulsion.capsule.size),
             repulsion_links=tuple(repulsion.capsule.tolist()),
-            repulsion_speeds=tuple(np.linalg.norm(repulsion.velocity, axis=1).tolist()),
+            repulsion_speeds=tuple(repulsion.speed.tolist()),
             v_att=v_att,
             omega_att=omega_att,
             solver=self.solver,
@@ -486,10 +486,9 @@ class Planner:
             tasks.smoothness(dq_prev, config.w_smoothness),
         ]
         if repulsion.capsule.size:
-            speeds = np.linalg.norm(repulsion.velocity, axis=1)
-            directions = repulsion.velocity / speeds[:, None]
+            directions = repulsion.velocity / repulsion.speed[:, None]
             normal_jacobian = np.einsum("ai,ain->an", directions, rep_jacobians)
-            terms.append(tasks.repulsion(normal_jacobian, speeds, config.w_repulsion))
+            terms.append(tasks.repulsion(normal_jacobian, repulsion.speed, config.w_repulsion))
         if self.robot.nv > 6:
             posture = goal.q if goal.q is not None else self.robot.q_home
             terms.append(
