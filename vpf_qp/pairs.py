@@ -28,8 +28,9 @@ class Pairs:
     arm's closest points (m/s per rad/s); ``rate`` (m, nv) the rows ``n^T J`` (each pair
     distance's rate per joint velocity, m/s per rad/s) and ``approach`` (m,) ``n^T v_obs`` (how
     fast each obstacle closes the gap by itself, m/s); ``all_normals``, ``all_points`` the
-    (K, M, 3) normals and closest link points of every pair. The arrays are views of the
-    workspace that :func:`gather` filled: valid until its next call.
+    (K, M, 3) normals and closest link points of every pair; ``own_table`` (K, M) the pairs'
+    distances at their places, inf out of reach (see :meth:`table`). The arrays are views of
+    the workspace that :func:`gather` filled: valid until its next call.
     """
 
     links: np.ndarray
@@ -41,6 +42,18 @@ class Pairs:
     approach: np.ndarray
     all_normals: np.ndarray
     all_points: np.ndarray
+    own_table: np.ndarray
+
+    def table(self, distance: np.ndarray) -> np.ndarray:
+        """(K, M) pair distances (m) for the fields: ``distance`` (m,), one per pair (the pairs'
+        own, or as the look-ahead predicts them), at the pairs' places and inf elsewhere. The
+        pairs' own :attr:`distance` array gives the table :func:`gather` filled; any other a new
+        one."""
+        if distance is self.distance:
+            return self.own_table
+        full = np.full(self.index.shape, np.inf)
+        full[self.links, self.obstacles] = distance
+        return full
 
 
 class PairWorkspace:
@@ -50,6 +63,7 @@ class PairWorkspace:
         n = k * m
         self.shape = (k, m)
         self.index = np.empty((k, m), dtype=np.intp)
+        self.table = np.empty((k, m))
         self.links = np.empty(n, dtype=np.intp)
         self.obstacles = np.empty(n, dtype=np.intp)
         self.distance = np.empty(n)
@@ -78,12 +92,12 @@ def gather(
     count = _gather(
         distances.distance, distances.t_obstacle, distances.normal, distances.point_link,
         obstacles.velocity_a, obstacles.velocity_b, reach, moving_reach, cross, linear, support,
-        ws.index, ws.links, ws.obstacles, ws.distance, ws.jacobian, ws.rate, ws.approach,
+        ws.index, ws.table, ws.links, ws.obstacles, ws.distance, ws.jacobian, ws.rate, ws.approach,
     )
     pairs = Pairs(
         links=ws.links[:count], obstacles=ws.obstacles[:count], index=ws.index, distance=ws.distance[:count],
         jacobian=ws.jacobian[:count], rate=ws.rate[:count], approach=ws.approach[:count],
-        all_normals=distances.normal, all_points=distances.point_link,
+        all_normals=distances.normal, all_points=distances.point_link, own_table=ws.table,
     )
     return pairs, workspace
 
@@ -91,9 +105,9 @@ def gather(
 @numba.njit(cache=True, nogil=True)
 def _gather(
     distance, t_obstacle, normal, point_link, velocity_a, velocity_b, reach, moving_reach,
-    cross, linear, support, index, links, obstacles, pair_distance, jacobian, rate, approach,
+    cross, linear, support, index, table, links, obstacles, pair_distance, jacobian, rate, approach,
 ) -> int:
-    """Fill the first ``count`` pair rows and ``index``; returns ``count``.
+    """Fill the first ``count`` pair rows, ``index`` and ``table``; returns ``count``.
 
     The point Jacobians come from the robot's tables (``point_jacobian_into``); the obstacle's
     velocity at its closest point interpolates its end velocities at ``t_obstacle``.
@@ -110,8 +124,10 @@ def _gather(
             d = distance[k, m]
             if not (d < reach or (moving[m] and d < moving_reach)):
                 index[k, m] = -1
+                table[k, m] = np.inf
                 continue
             index[k, m] = count
+            table[k, m] = d
             links[count], obstacles[count], pair_distance[count] = k, m, d
             t = t_obstacle[k, m]
             closing = 0.0

@@ -453,9 +453,7 @@ class Planner:
         ``workspace``.
         """
         config = self.config
-        full = np.full(pairs.index.shape, np.inf)
-        full[pairs.links, pairs.obstacles] = pair_distance
-        repulsion = fields.combine_repulsion(full, pairs.all_normals, pairs.all_points, config, self.field)
+        repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
         rep_jacobians = pairs.jacobian[pairs.index[repulsion.capsule, repulsion.obstacle]]
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt)
         if self.backend.kind == "pseudo_inverse":
