@@ -128,6 +128,16 @@ def test_null_space_posture_leaves_the_end_effector_twist_unchanged():
     np.testing.assert_allclose(J @ term.b, 0.0, atol=1e-10)
 
 
+def test_null_space_projector_is_numpys_pinv_projector_also_at_singularities():
+    rng = np.random.default_rng(3)
+    full = rng.normal(size=(6, 7))
+    singular = full.copy()
+    singular[5] = singular[4]  # rank 5: a two-dimensional null space
+    for J in (full, singular, np.zeros((6, 7))):
+        term = tasks.null_space_posture(J, np.zeros(7), gain=1.0, weight=1.0)
+        np.testing.assert_allclose(term.A, np.eye(7) - np.linalg.pinv(J) @ J, atol=1e-12)
+
+
 def test_violation_measures_bounds_and_rows():
     problem = qp.compose(
         [tasks.damping(2, 1.0)],

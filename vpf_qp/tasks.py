@@ -78,5 +78,14 @@ def null_space_posture(
     unchanged and ``b = N gain posture_error`` (rad/s, ``gain`` in 1/s), so this term cannot
     fight the attraction. The planner adds it only for redundant arms (nv > 6).
     """
-    projector = np.eye(posture_error.size) - np.linalg.pinv(jacobian) @ jacobian
+    # pinv(J) J is the projector V_r V_r^T onto J's row space (the right singular vectors of
+    # the singular values numpy.linalg.pinv keeps): from the SVD directly, without forming
+    # pinv(J), at two thirds of the cost.
+    _, singular, vt = np.linalg.svd(jacobian, full_matrices=False)
+    rows = vt[singular > _PINV_RCOND * singular[0]]
+    projector = np.eye(posture_error.size) - rows.T @ rows
     return CostTerm(projector, projector @ (gain * posture_error), weight)
+
+
+#: numpy.linalg.pinv's default cut-off, relative to the largest singular value.
+_PINV_RCOND = 1e-15
