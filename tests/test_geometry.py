@@ -118,6 +118,24 @@ def test_human_arm_velocities_mapping_and_array_agree():
     assert np.array_equal(hand.endpoint_velocities, [[0, 0.5, 0], [0, 0.9, 0.1]])
 
 
+@pytest.mark.parametrize("velocities", [None, np.arange(12.0).reshape(4, 3) / 10])
+def test_human_arm_capsules_equal_capsules_built_alone_and_are_read_only(velocities):
+    h = arm(velocities=velocities, radii=[0.08, 0.07, 0.05])
+    joints = (SHOULDER, ELBOW, WRIST, HAND)
+    for i, capsule in enumerate(h.capsules):
+        alone = Capsule(joints[i], joints[i + 1], [0.08, 0.07, 0.05][i],
+                        None if velocities is None else velocities[i : i + 2])
+        assert np.array_equal(capsule.a, alone.a) and np.array_equal(capsule.b, alone.b)
+        assert capsule.radius == alone.radius and type(capsule.radius) is float
+        assert (capsule.velocity is None) == (alone.velocity is None)
+        assert np.array_equal(capsule.endpoint_velocities, alone.endpoint_velocities)
+        assert np.array_equal(capsule._packed, alone._packed)
+        for value in (capsule.a, capsule.b, capsule._packed) + (() if capsule.velocity is None else (capsule.velocity,)):
+            with pytest.raises(ValueError):
+                value[..., 0] = 1.0
+    assert np.array_equal(pack_obstacles([h]).a, pack_obstacles(list(h.capsules)).a)
+
+
 def test_human_arm_radii_overrides():
     assert [c.radius for c in arm(radii={"hand": 0.06})] == [0.07, 0.06, 0.06]
     assert [c.radius for c in arm(radii=[0.08, 0.07, 0.05])] == [0.08, 0.07, 0.05]

@@ -143,6 +143,49 @@ class Capsule:
             return np.zeros((2, 3))
         return np.broadcast_to(self.velocity, (2, 3)).copy()
 
+    @classmethod
+    def _from_packed(cls, row: np.ndarray, moving: bool) -> Capsule:
+        """A capsule whose :class:`ObstacleSet` row (1, 13) its caller has built and checked as
+        ``__post_init__`` would (the capsules of a :class:`HumanArm`): its fields are views of
+        the row, nothing is checked again. ``moving``: the row's velocities are the capsule's
+        (else it is static, ``velocity`` None)."""
+        row = _frozen(row)
+        capsule = object.__new__(cls)
+        object.__setattr__(capsule, "a", row[0, 0:3])
+        object.__setattr__(capsule, "b", row[0, 3:6])
+        object.__setattr__(capsule, "radius", float(row[0, 6]))
+        object.__setattr__(capsule, "velocity", row[0, 7:13].reshape(2, 3) if moving else None)
+        object.__setattr__(capsule, "_packed", row)
+        return capsule
+
+
+def _arm_joints(values: list) -> np.ndarray:
+    """The four joint positions as a fresh (4, 3) array (m), checked as :func:`_position`
+    checks one: all four at once in the common case, one by one to name a bad one."""
+    try:
+        stacked = np.array(values, dtype=np.float64)
+    except (TypeError, ValueError):
+        stacked = None
+    if stacked is not None and stacked.shape == (4, 3):
+        largest = np.abs(stacked).max()
+        if largest <= MAX_POSITION:  # also False for NaN
+            return stacked
+    return np.array([_position(j, value) for j, value in zip(ARM_JOINTS, values)])
+
+
+def _arm_speeds_checked(velocities: np.ndarray) -> np.ndarray:
+    """``velocities`` (4, 3) m/s, refused when a joint moves faster than :data:`MAX_SPEED`,
+    naming the first segment it belongs to."""
+    speeds = np.sqrt(np.square(velocities).sum(axis=1))
+    if speeds.max() > MAX_SPEED:
+        i = min(int(np.argmax(speeds > MAX_SPEED)), len(ARM_SEGMENTS) - 1)
+        fastest = float(max(speeds[i], speeds[i + 1]))
+        raise InputError(
+            f"velocities of {ARM_JOINTS[i]}/{ARM_JOINTS[i + 1]}: speed {fastest:.3g} m/s is above {MAX_SPEED} m/s "
+            "(a unit error or tracker glitch?)"
+        )
+    return velocities
+
 
 def _arm_velocities(velocities) -> np.ndarray:
     if isinstance(velocities, Mapping):
@@ -165,16 +208,20 @@ def _arm_radii(radii) -> np.ndarray:
             raise InputError(f"radii: unknown segment names {unknown}; expected some of {ARM_SEGMENTS}")
         values = [radii.get(s, HumanArm.DEFAULT_RADII[s]) for s in ARM_SEGMENTS]
         names = [f"radii[{s!r}]" for s in ARM_SEGMENTS]
+        try:
+            r = np.array(values, dtype=np.float64)
+        except (TypeError, ValueError):
+            r = None
     else:
-        values = list(as_finite_array("radii", radii, (3,)))
+        r = as_finite_array("radii", radii, (3,)).copy()
         names = [f"radii[{i}] ({s})" for i, s in enumerate(ARM_SEGMENTS)]
-    out = []
-    for name, value in zip(names, values):
-        r = _radius(name, value, MAX_ARM_RADIUS)
-        if r == 0.0:
+        values = list(r)
+    if r is not None and r.shape == (3,) and (r > 0.0).all() and (r <= MAX_ARM_RADIUS).all():  # NaN fails
+        return r
+    for name, value in zip(names, values):  # name the bad one
+        if _radius(name, value, MAX_ARM_RADIUS) == 0.0:
             raise InputError(f"{name}: a human arm segment needs a radius > 0")
-        out.append(r)
-    return np.array(out)
+    raise AssertionError("unreachable: a radius failed the check above")  # pragma: no cover
 
 
 @dataclass(frozen=True, eq=False)
@@ -219,28 +266,28 @@ class HumanArm:
     DEFAULT_RADII = {"upper_arm": 0.07, "forearm": 0.06, "hand": 0.05}
 
     def __post_init__(self) -> None:
-        joints = [_position(j, getattr(self, j)) for j in ARM_JOINTS]
+        joints = _arm_joints([getattr(self, j) for j in ARM_JOINTS])
         for j, p in zip(ARM_JOINTS, joints):
-            object.__setattr__(self, j, _frozen(p))
-        vel = None if self.velocities is None else _frozen(_arm_velocities(self.velocities))
+            object.__setattr__(self, j, _frozen(p.copy()))
+        vel = None if self.velocities is None else _frozen(_arm_speeds_checked(_arm_velocities(self.velocities)))
         radii = _frozen(_arm_radii(self.radii))
         object.__setattr__(self, "velocities", vel)
         object.__setattr__(self, "radii", radii)
-        capsules = []
-        for i, seg in enumerate(ARM_SEGMENTS):
-            length = float(np.linalg.norm(joints[i + 1] - joints[i]))
-            if length > MAX_ARM_SEGMENT:
-                raise InputError(
-                    f"{ARM_JOINTS[i]}, {ARM_JOINTS[i + 1]}: the {seg} is {length:.3g} m long, above "
-                    f"{MAX_ARM_SEGMENT} m (positions not in metres?)"
-                )
-            v = None if vel is None else vel[i : i + 2]
-            try:
-                capsules.append(Capsule(joints[i], joints[i + 1], radii[i], v))
-            except InputError as exc:  # name the joint velocities, not the capsule's argument
-                raise InputError(f"velocities of {ARM_JOINTS[i]}/{ARM_JOINTS[i + 1]}: {exc}") from None
-        object.__setattr__(self, "capsules", tuple(capsules))
-        object.__setattr__(self, "_packed", _frozen(np.concatenate([c._packed for c in capsules])))
+        lengths = np.sqrt(np.square(joints[1:] - joints[:-1]).sum(axis=1))
+        if lengths.max() > MAX_ARM_SEGMENT:
+            i = int(np.argmax(lengths > MAX_ARM_SEGMENT))
+            raise InputError(
+                f"{ARM_JOINTS[i]}, {ARM_JOINTS[i + 1]}: the {ARM_SEGMENTS[i]} is {lengths[i]:.3g} m long, above "
+                f"{MAX_ARM_SEGMENT} m (positions not in metres?)"
+            )
+        # Every capsule's data is checked above, once for the arm (a control loop builds a
+        # tracked arm every step), and the three ObstacleSet rows are filled in one go.
+        packed = np.empty((len(ARM_SEGMENTS), 13))
+        packed[:, 0:3], packed[:, 3:6], packed[:, 6] = joints[:-1], joints[1:], radii
+        packed[:, 7:10], packed[:, 10:13] = (0.0, 0.0) if vel is None else (vel[:-1], vel[1:])
+        capsules = tuple(Capsule._from_packed(packed[i : i + 1], vel is not None) for i in range(len(ARM_SEGMENTS)))
+        object.__setattr__(self, "capsules", capsules)
+        object.__setattr__(self, "_packed", _frozen(packed))
 
     def __iter__(self) -> Iterator[Capsule]:
         return iter(self.capsules)
