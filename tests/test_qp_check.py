@@ -60,7 +60,7 @@ def test_the_check_matches_its_rule(case, rows):
     assert (result is not None) == accepted
     if accepted:
         assert np.array_equal(result.dq, dq)
-        assert result.primal_residual == pytest.approx(residual, abs=1e-15)
+        assert result.primal_residual == pytest.approx(residual, rel=1e-12, abs=1e-15)  # G dq summed in another order
         assert result.active_rows == active
 
 
