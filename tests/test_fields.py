@@ -15,6 +15,7 @@ from vpf_qp.fields import (
     attraction_speed,
     attraction_velocity,
     combine_repulsion,
+    yield_pairs,
     orientation_speed,
     orientation_velocity,
     reanchor_start,
@@ -493,3 +494,14 @@ def test_combination_with_the_traditional_field_keeps_the_jump():
     assert np.allclose(traditional.velocity, [[c.beta / 0.149**2, 0, 0]])
     assert np.allclose(improved.velocity, [[repulsion_speed(0.149, c), 0, 0]])
     assert improved.velocity[0, 0] < 0.05 * traditional.velocity[0, 0]
+
+
+def test_yield_pairs_takes_each_approaching_obstacles_nearest_pair_within_reach():
+    obstacle = np.array([0, 0, 1, 1, 2, 3, 0])
+    distance = np.array([0.30, 0.20, 0.10, 0.40, 0.05, 0.90, 0.25])
+    approach = np.array([0.50, 0.10, -0.3, 0.20, 0.00, 1.00, 0.40])
+    # 0: nearest approaching pair is 1 (0.20); 1: pair 2 recedes, so 3; 2: still; 3: beyond reach.
+    assert yield_pairs(obstacle, distance, approach, 0.8).tolist() == [1, 3]
+    assert yield_pairs(obstacle, distance, approach, 0.15).size == 0
+    assert yield_pairs(obstacle[:1], distance[:1], approach[:1], 0.8).tolist() == [0]
+    assert yield_pairs(obstacle[:0], distance[:0], approach[:0], 0.8).size == 0

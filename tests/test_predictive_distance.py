@@ -140,9 +140,10 @@ def test_retreat_derate_is_validated():
 
 
 # ---------------------------------------------------------------------------------- planner
-def _approach(robot, derate: float, speed: float = 1.5, start: float = 0.6, steps: int = 30):
+def _approach(robot, derate: float, speed: float = 1.5, start: float = 0.6, steps: int = 30, **config):
     """A sphere 0.6 m from the end-effector link coming at it at ``speed``, the arm told to
-    hold its pose: (true distance, retreat rate n^T J dq of the link's closest point, rows) per step."""
+    hold its pose: (true distance, retreat rate n^T J dq of the link's closest point, rows) per step.
+    ``config``: further PlannerConfig fields."""
     q = robot.q_home.copy()
     robot.update(q)
     A, B, R = robot.capsule_segments()
@@ -154,7 +155,7 @@ def _approach(robot, derate: float, speed: float = 1.5, start: float = 0.6, step
     radius = 0.05
     centre = p + n * (start + R[k] + radius)
     velocity = -speed * n
-    planner = vpf_qp.Planner(robot, PlannerConfig(retreat_derate=derate))
+    planner = vpf_qp.Planner(robot, PlannerConfig(retreat_derate=derate, **config))
     out = []
     for _ in range(steps):
         step = planner.step(q, q, [vpf_qp.Sphere(centre, radius, velocity=velocity)], DT)
@@ -184,6 +185,21 @@ def test_a_sphere_at_1_5_m_s_from_0_6_m_starts_the_retreat_before_d_influence(ro
     assert all(rows == 0 and abs(rate) < 1e-9 for gap, rate, rows, *_ in without if gap > d_influence)
     # And the head start shows: when the sphere has come 0.5 m, the retreating arm is farther from it.
     assert with_bound[16][0] > without[16][0] + 0.02
+
+
+def test_the_arm_yields_to_a_slow_approach_that_the_hard_rows_let_pass(robot):
+    """A sphere at 0.3 m/s from 0.5 m: slow enough that the braking bound does not bind beyond
+    d_influence, so without the yield term the arm holds its pose until the damper acts; with
+    it (the default) the link it comes at moves away (at about half the sphere's speed here: the
+    pose-holding task pulls back with the same weight)."""
+    d_influence = PlannerConfig().d_influence
+    yielding = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40)
+    still = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40, w_yield=0.0)
+    far = [i for i, (gap, *_) in enumerate(still) if gap > d_influence + 0.05]
+    assert len(far) >= 20
+    assert all(abs(still[i][1]) < 1e-6 for i in far), "the hard rows alone already move the arm"
+    assert yielding[far[-1]][1] > 0.1, "the link does not yield before d_influence"
+    assert yielding[far[-1]][0] > still[far[-1]][0] + 0.05
 
 
 def test_the_qp_answer_satisfies_every_distance_row(robot):

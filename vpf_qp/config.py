@@ -94,6 +94,18 @@ class PlannerConfig:
       pair costs a closest-point Jacobian, and within 0.8 m of a person SSM has already slowed
       the task (its S_p at 2 m/s is 0.5 m and more); a 2 m/s hand needs 0.4 s to cross it, in
       which the bound has the arm retreating.
+    * ``w_yield`` -- weight of the yield term of the QP cost (same scale as ``w_repulsion``; 0
+      turns it off): for each moving obstacle that closes on the arm within
+      ``predictive_reach``, the arm point it comes at (:func:`~vpf_qp.fields.yield_pairs`) is
+      asked to retreat along the normal at the obstacle's closing speed ``n^T v_obs`` (m/s), a
+      cost ``w_yield (n^T J_p dq - n^T v_obs)^2``. The hard rows act only once the tracked
+      closing speed exceeds what the arm can still cancel; the tracked speed of a reaching hand
+      lags the true one by about 0.1 s (latency and filter), so by then the hand is 5-15 cm
+      closer than tracked and the arm, from rest at 2 rad/s^2, cannot catch up. Yielding from
+      the first centimetres per second of approach keeps the arm's retreat speed near the
+      hand's while the hand is still far. 1.0: as strong as the repulsion. It also acts on the
+      tracker's velocity noise on a person standing near the arm (0.1-0.5 m/s), which pushes
+      the arm away and costs arrivals (docs/safety_results.md). QP backends only.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -158,6 +170,7 @@ class PlannerConfig:
     w_position: float = 1.0
     w_orientation: float = 0.05
     w_repulsion: float = 1.0
+    w_yield: float = 1.0
     w_damping: float = 1e-4
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
@@ -187,7 +200,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_damping w_smoothness w_posture".split()
+        non_negative = "d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

@@ -16,7 +16,9 @@ re-plan (new goal, or the virtual target of section 2.3 reached), and moves it o
 when the repulsion pushes the arm beyond it (:func:`reanchor_start`).
 
 Repulsion (Eq. 3, with the buffer zone ``(d_s, d_f]``): :func:`repulsion_speed`,
-:func:`repulsive_velocity`.
+:func:`repulsive_velocity`. Yielding to a moving obstacle (not in the paper): :func:`yield_pairs`
+picks, per obstacle that closes on the arm within ``predictive_reach``, the arm point it comes
+at; the planner asks that point to retreat at the obstacle's closing speed.
 
 Several obstacles (the paper's Figure 3: each obstacle acts on the arm's control point nearest
 to it). :func:`combine_repulsion` implements the rule the planner uses:
@@ -382,6 +384,28 @@ def combine_repulsion(
         distance=d_act[first],
         obstacle=active[first],
     )
+
+
+def yield_pairs(obstacle: np.ndarray, distance: np.ndarray, approach: np.ndarray, reach: float) -> np.ndarray:
+    """Indices of the (link capsule, obstacle) pairs at which the arm yields to a moving obstacle.
+
+    ``obstacle`` (m,) int: each pair's obstacle; ``distance`` (m,) surface distances (m);
+    ``approach`` (m,) the obstacle's closing speed ``n^T v_obs`` at the pair (m/s, positive
+    towards the arm); ``reach`` (m). For every obstacle that closes on some pair within
+    ``reach``, the nearest such pair: the arm point the obstacle is coming at, which the planner
+    asks to retreat along the normal at ``approach`` (the gap then holds). One pair per obstacle
+    for the same reason as :func:`combine_repulsion`: the capsules of one link would count it
+    several times. Returned in obstacle order.
+    """
+    candidates = ((approach > 0.0) & (distance < reach)).nonzero()[0]
+    if candidates.size <= 1:
+        return candidates
+    # Sort by obstacle, then distance: each obstacle's run starts with its nearest pair.
+    order = candidates[np.lexsort((distance[candidates], obstacle[candidates]))]
+    first = np.empty(order.size, dtype=bool)
+    first[0] = True
+    np.not_equal(obstacle[order[1:]], obstacle[order[:-1]], out=first[1:])
+    return order[first]
 
 
 def _empty_targets() -> RepulsionTargets:
