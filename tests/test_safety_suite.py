@@ -69,9 +69,9 @@ def test_the_survivability_rule_only_loses_scenarios_when_the_reaction_comes_lat
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (docs/safety_results.md): a fast hand reaching into an arm halted by SSM, and a "
-    "slow arm sweeping over a link near the base, breach d_safe although the retreat-capacity rule "
-    "(every joint at its limits in the best direction) says a retreat within the limits exists",
+    reason="known gap (docs/safety_results.md): fast hands reaching at links near the base, lunges, and "
+    "slow forearm sweeps over the base links breach d_safe although the retreat-capacity rule (every "
+    "joint at its limits in the best direction, the hand's whole future path known) says a retreat exists",
 )
 @pytest.mark.parametrize("rule", ["clairvoyant", "causal"])
 def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
@@ -80,17 +80,18 @@ def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
     assert not bad, bad
 
 
-@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.18), ("causal", 0.16)])
+@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.11), ("causal", 0.09)])
 def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, share):
-    """The regression guard while the gap above is open. Measured with the braking-distance
-    bound (docs/safety_results.md): 67 breaches and 49 collisions in 409 clairvoyantly
-    survivable scenarios (16 %; 85 and 57 with the damper alone), 56 and 38 in 397 causally
-    survivable ones (14 %), the deepest penetration 2.2 cm; a change that breaches more often or
+    """The regression guard while the gap above is open. Measured with the yield term
+    (``w_yield``, docs/safety_results.md): 42 breaches and 30 collisions in 409 clairvoyantly
+    survivable scenarios (10.3 %; 67 and 49 with the braking-distance bound alone, 85 and 57
+    with the damper alone), 32 and 20 in 397 causally survivable ones (8.1 %; before: 56 and
+    38), the deepest penetration 1.9 cm (before: 2.2 cm); a change that breaches more often or
     deeper fails here."""
     survivable = [r for r in runs if getattr(r, safety.RULES[rule][0])]
     breached = [(r.robot, r.seed) for r in survivable if r.breach]
     assert len(breached) <= share * len(survivable), breached
-    assert min(r.min_distance for r in survivable) > -0.025, [(r.robot, r.seed) for r in survivable if r.collision]
+    assert min(r.min_distance for r in survivable) > -0.02, [(r.robot, r.seed) for r in survivable if r.collision]
 
 
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
