@@ -87,8 +87,13 @@ def test_default_backend_keeps_guarantees_on_200_random_human_arm_scenarios(back
     ]
     print(f"\n{closed_loop.Summary.HEADER}\n{summarise(results, backend, robot_name)}")
     assert len(results) == 200
-    # Not vacuous: the person comes within the distance rows' reach in most runs.
-    assert sum(r.distance_above_safe < PlannerConfig().d_influence - PlannerConfig().d_safe for r in results) >= 100
+    # Not vacuous: the person comes within the distance rows' reach in most runs. The yield term
+    # (w_yield) keeps the arm away from an approaching hand, so the person now comes inside the
+    # dampers' d_influence in 28-43 of the 200 runs (about 100 before it) and within 0.25 m of
+    # d_safe, where the braking-distance rows of a 1-2 m/s hand act, in 122-139.
+    config = PlannerConfig()
+    assert sum(r.distance_above_safe < config.d_influence - config.d_safe for r in results) >= 25
+    assert sum(r.distance_above_safe < 0.25 for r in results) >= 100
     assert_guarantees(results)
 
 
