@@ -106,6 +106,27 @@ def test_brake_stays_within_the_acceleration_limits_and_never_speeds_up(dq_prev,
     assert np.all(dq * dq_prev >= 0)  # slows down, never reverses
 
 
+def test_brake_within_the_joint_bounds_stops_a_joint_before_its_position_limit():
+    """The fallback brake near a joint limit: the common, path-keeping deceleration would carry
+    joint 0 (0.02 rad from its limit at 1 rad/s) past it, because joint 1 sets the pace; with
+    the step's bounds joint 0 brakes at its full acceleration instead, and only it leaves the path."""
+    ddq, dt = np.full(3, 2.0), 0.01
+    q, q_lower, q_upper = np.array([0.98, 0.0, 0.0]), np.full(3, -1.0), np.full(3, 1.0)
+    dq_prev = np.array([1.0, 3.0, -0.5])
+    bounds, _ = intersect_by_priority(
+        JointAccelerationLimit(ddq).bounds(dq_prev, dt),
+        JointVelocityLimit(np.full(3, 4.0)).bounds(),
+        JointPositionLimit(q_lower, q_upper, 0.5, ddq).bounds(q, dt),
+    )
+    free = qp.brake(dq_prev, ddq, dt)
+    held = qp.brake(dq_prev, ddq, dt, bounds)
+    assert free[0] > dq_prev[0] - ddq[0] * dt + 1e-3  # the path-keeping stop: too gentle on joint 0
+    assert held[0] == pytest.approx(dq_prev[0] - ddq[0] * dt)  # as hard as the limit allows
+    assert np.array_equal(held[1:], free[1:])  # the other joints keep the common stop
+    assert np.all(np.abs(held - dq_prev) <= ddq * dt + 1e-12)
+    assert np.all(held >= bounds.lower) and np.all(held <= bounds.upper)
+
+
 def test_compose_sums_weighted_least_squares_terms():
     rng = np.random.default_rng(1)
     A1, b1 = rng.normal(size=(3, 4)), rng.normal(size=3)

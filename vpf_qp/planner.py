@@ -27,6 +27,7 @@ from .errors import InputError, UnknownNameError
 from .detour import Detour, make_detour
 from .geometry import HumanArm, pack_obstacles
 from .limits import (
+    Bounds,
     JointAccelerationLimit,
     JointPositionLimit,
     JointVelocityLimit,
@@ -334,7 +335,7 @@ class Planner:
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         self._last_problem = result.problem
         if stale:  # where the person is now is unknown: stop along the path, within the limits
-            dq = qp.brake(state.dq_prev, self.ddq_max, dt)
+            dq = qp.brake(state.dq_prev, self.ddq_max, dt, self._joint_bounds(q, state.dq_prev, dt)[0])
             mode = "protective_stop"
         if self.oscillation == "virtual_target":
             ee_distance = float(distances.distance[self._ee_capsules].min(initial=math.inf))
@@ -455,20 +456,17 @@ class Planner:
         config = self.config
         repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
         rep_jacobians = pairs.jacobian[pairs.index[repulsion.capsule, repulsion.obstacle]]
-        braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt)
         if self.backend.kind == "pseudo_inverse":
             twist = np.concatenate((v_att, omega_att if omega_att is not None else np.zeros(3)))
             t0 = time.perf_counter()
             dq = self.backend.resolve(J_ee, twist, rep_jacobians, repulsion.velocity)
             resolution = qp.Resolution(dq, "ok", None, 0.0, time.perf_counter() - t0)
-            if not np.all(np.isfinite(dq)):
-                resolution = qp.Resolution(braking(), "non-finite joint velocity", "brake", 0.0, resolution.solve_time)
+            if not np.all(np.isfinite(dq)):  # the paper's resolver keeps no limits: nor does its brake
+                brake = qp.brake(dq_prev, self.ddq_max, dt)
+                resolution = qp.Resolution(brake, "non-finite joint velocity", "brake", 0.0, resolution.solve_time)
             return _Resolved(resolution.dq, resolution, repulsion, (), 0)
-        bounds, relaxed = intersect_by_priority(
-            self.acceleration_limit.bounds(dq_prev, dt),
-            self.velocity_limit.bounds(),
-            self.position_limit.bounds(q, dt),
-        )
+        bounds, relaxed = self._joint_bounds(q, dq_prev, dt)
+        braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         if config.w_yield > 0.0 and pair_distance.size:
@@ -479,6 +477,16 @@ class Planner:
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem)
+
+    def _joint_bounds(self, q, dq_prev, dt) -> tuple[Bounds, np.ndarray]:
+        """The joint velocity bounds (rad/s) at ``q`` after ``dq_prev``: acceleration, then
+        velocity, then position limits, by priority (:func:`intersect_by_priority`), and the
+        mask of the joints whose lower-priority limit gave way."""
+        return intersect_by_priority(
+            self.acceleration_limit.bounds(dq_prev, dt),
+            self.velocity_limit.bounds(),
+            self.position_limit.bounds(q, dt),
+        )
 
     def _cost_terms(self, q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal) -> list:
         config = self.config

@@ -119,7 +119,7 @@ def with_distance_slack(problem: qpsolvers.Problem, slack_weight: float) -> qpso
     return qpsolvers.Problem(P, c, G, problem.h, lb=lb, ub=ub)
 
 
-def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float) -> np.ndarray:
+def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float, bounds: Bounds | None = None) -> np.ndarray:
     """One step (``dt`` s) of a controlled stop along the current path (rad/s).
 
     Every joint velocity is scaled down together by ``max(0, 1 - dt / T)``, with
@@ -127,11 +127,18 @@ def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float) -> np.ndarray:
     exceeds its acceleration limit and the joint-space direction is kept, so the arm stops on
     the path it was following, within the stopping distance that
     :func:`vpf_qp.ssm.point_braking` bounds (IEC 60204-1 stop category 2: power kept).
+
+    ``bounds``: the step's joint bounds, intersected by priority with the acceleration box
+    first (:func:`vpf_qp.limits.intersect_by_priority`). The stop is clipped into them, so a
+    joint whose share of the common deceleration would carry it past its position limit
+    brakes harder, as hard as its acceleration limit allows; the command then leaves the path
+    on that joint only, and stays within the acceleration limits (the bounds lie inside them).
     """
     duration = float((np.abs(dq_prev) / ddq_max).max(initial=0.0))
-    if duration <= dt:
-        return np.zeros_like(dq_prev)
-    return dq_prev * (1.0 - dt / duration)
+    stop = np.zeros_like(dq_prev) if duration <= dt else dq_prev * (1.0 - dt / duration)
+    if bounds is not None:
+        np.clip(stop, bounds.lower, bounds.upper, out=stop)
+    return stop
 
 
 def solve_checked(
