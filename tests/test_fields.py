@@ -527,3 +527,13 @@ def test_yield_pairs_takes_each_approaching_obstacles_nearest_pair_within_reach(
     assert yield_pairs(obstacle, distance, approach, 0.15).size == 0
     assert yield_pairs(obstacle[:1], distance[:1], approach[:1], 0.8).tolist() == [0]
     assert yield_pairs(obstacle[:0], distance[:0], approach[:0], 0.8).size == 0
+
+
+def test_yield_pairs_leave_out_approaches_that_reach_d_safe_only_beyond_the_horizon():
+    obstacle = np.array([0, 0, 1])
+    distance = np.array([0.45, 0.30, 0.40])
+    approach = np.array([0.50, 0.05, 0.05])
+    # At d_safe 0.05 m: obstacle 0's pairs reach it in 0.8 s and 5 s, obstacle 1's in 7 s.
+    assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 10.0).tolist() == [1, 2]
+    assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 2.0).tolist() == [0]  # the nearest fast one
+    assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 0.5).size == 0

@@ -126,6 +126,18 @@ def test_human_arm_runs_to_completion():
     assert np.all(np.isfinite(tr.dq))
 
 
+@pytest.mark.parametrize("name", ["free", "oscillation", "human_arm"])
+def test_our_method_arrives_in_each_of_the_papers_scenarios(name):
+    """Table 1's 'ours' row on the built-ins: the default QP with the virtual target reaches the
+    goal, never below d_safe. (The human arm's slow approach must not make the arm give way for
+    so long that it times out: the yield term's time-to-contact horizon.)"""
+    sc = scenarios.load(name, robot=ROBOT)
+    planner = Planner(ROBOT, sc.config(), oscillation="virtual_target")
+    tr = simulate(ROBOT, planner, sc)
+    assert tr.stop_reason == "goal", f"{name}: {tr.stop_reason} at {tr.t[-1]:.1f} s"
+    assert np.min(tr.min_distance) >= sc.config().d_safe
+
+
 def test_stops_at_a_collision_and_at_the_time_limit(tmp_path):
     sc = scenarios.load("free", robot=ROBOT)
     ee = ROBOT.ee_position(sc.q_start)

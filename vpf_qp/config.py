@@ -106,6 +106,14 @@ class PlannerConfig:
       hand's while the hand is still far. 1.0: as strong as the repulsion. It also acts on the
       tracker's velocity noise on a person standing near the arm (0.1-0.5 m/s), which pushes
       the arm away and costs arrivals (docs/safety_results.md). QP backends only.
+    * ``yield_horizon`` -- s: the yield term acts only on approaches that would bring a pair to
+      ``d_safe`` within this time at the obstacle's present closing speed
+      (``d - d_safe < yield_horizon * n^T v_obs``). Without it the arm gave way to every slow
+      drift in reach: in the paper's ``human_arm`` scenario (a hand closing at 0.05 m/s from
+      0.4 m, 7 s from ``d_safe``) it backed off for 8 s and timed out. Measured on the safety
+      suite's 400 scenarios (docs/safety_results.md): 5 s keeps its collisions and breaches
+      (13 and 22 in 336 survivable, against 15 and 22 with no horizon) and the paper's scenario
+      arrives; 2 s gives 19 and 33. A horizon above 7 s would lose ``human_arm`` again.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -171,6 +179,7 @@ class PlannerConfig:
     w_orientation: float = 0.05
     w_repulsion: float = 1.0
     w_yield: float = 1.0
+    yield_horizon: float = 5.0
     w_damping: float = 1e-4
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
@@ -193,7 +202,7 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         positive = (
             "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max pinv_cutoff "
-            "d_influence predictive_reach damper_gain position_limit_gain slack_weight stagnation_ratio "
+            "d_influence predictive_reach yield_horizon damper_gain position_limit_gain slack_weight stagnation_ratio "
             "oscillation_hysteresis detour_a_max detour_j_max target_move_threshold detour_tracking_gain goal_tolerance goal_rot_tolerance"
         ).split()
         for name in positive:

@@ -412,18 +412,23 @@ def _combine(distance, normal, point_link, improved, d_s, d_f, beta, v_rep_max, 
     return capsule, point, out_velocity, out_distance, obstacle, out_speed
 
 
-def yield_pairs(obstacle: np.ndarray, distance: np.ndarray, approach: np.ndarray, reach: float) -> np.ndarray:
+def yield_pairs(
+    obstacle: np.ndarray, distance: np.ndarray, approach: np.ndarray, reach: float,
+    d_safe: float = 0.0, horizon: float = math.inf,
+) -> np.ndarray:
     """Indices of the (link capsule, obstacle) pairs at which the arm yields to a moving obstacle.
 
     ``obstacle`` (m,) int: each pair's obstacle; ``distance`` (m,) surface distances (m);
     ``approach`` (m,) the obstacle's closing speed ``n^T v_obs`` at the pair (m/s, positive
     towards the arm); ``reach`` (m). For every obstacle that closes on some pair within
-    ``reach``, the nearest such pair: the arm point the obstacle is coming at, which the planner
-    asks to retreat along the normal at ``approach`` (the gap then holds). One pair per obstacle
-    for the same reason as :func:`combine_repulsion`: the capsules of one link would count it
-    several times. Returned in obstacle order.
+    ``reach`` and would bring it to ``d_safe`` (m) within ``horizon`` (s) at its closing speed
+    (``distance - d_safe < horizon * approach``), the nearest such pair: the arm point the
+    obstacle is coming at, which the planner asks to retreat along the normal at ``approach``
+    (the gap then holds). One pair per obstacle for the same reason as
+    :func:`combine_repulsion`: the capsules of one link would count it several times. Returned
+    in obstacle order.
     """
-    candidates = ((approach > 0.0) & (distance < reach)).nonzero()[0]
+    candidates = ((approach > 0.0) & (distance < reach) & (distance - d_safe < horizon * approach)).nonzero()[0]
     if candidates.size <= 1:
         return candidates
     # Sort by obstacle, then distance: each obstacle's run starts with its nearest pair.

@@ -470,7 +470,9 @@ class Planner:
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         if config.w_yield > 0.0 and pair_distance.size:
-            yielding = fields.yield_pairs(pairs.obstacles, pair_distance, pairs.approach, config.predictive_reach)
+            yielding = fields.yield_pairs(
+                pairs.obstacles, pair_distance, pairs.approach, config.predictive_reach, config.d_safe, config.yield_horizon
+            )
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
                 terms.append(tasks.repulsion(pairs.rate[yielding], pairs.approach[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
