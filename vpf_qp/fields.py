@@ -428,7 +428,8 @@ def yield_pairs(
     :func:`combine_repulsion`: the capsules of one link would count it several times. Returned
     in obstacle order.
     """
-    candidates = ((approach > 0.0) & (distance < reach) & (distance - d_safe < horizon * approach)).nonzero()[0]
+    # gap / horizon < approach: the same test as gap < horizon * approach, without inf * 0.
+    candidates = ((approach > 0.0) & (distance < reach) & ((distance - d_safe) / horizon < approach)).nonzero()[0]
     if candidates.size <= 1:
         return candidates
     # Sort by obstacle, then distance: each obstacle's run starts with its nearest pair.
