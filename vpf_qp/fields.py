@@ -404,8 +404,9 @@ def _combine(distance, normal, point_link, improved, d_s, d_f, beta, v_rep_max, 
         if m < 0 or not norms[k] > 0.0:
             continue
         speed = min(norms[k], v_rep_max)
+        scale = speed / norms[k]  # exactly 1 below the cap
         for i in range(3):
-            out_velocity[n, i] = velocity[k, i] * (speed / norms[k]) if norms[k] > v_rep_max else velocity[k, i]
+            out_velocity[n, i] = velocity[k, i] * scale
             point[n, i] = point_link[k, m, i]
         capsule[n], obstacle[n], out_distance[n], out_speed[n] = k, m, nearest[k], speed
         n += 1

@@ -179,11 +179,7 @@ def _arm_speeds_checked(velocities: np.ndarray) -> np.ndarray:
     speeds = np.sqrt(np.square(velocities).sum(axis=1))
     if speeds.max() > MAX_SPEED:
         i = min(int(np.argmax(speeds > MAX_SPEED)), len(ARM_SEGMENTS) - 1)
-        fastest = float(max(speeds[i], speeds[i + 1]))
-        raise InputError(
-            f"velocities of {ARM_JOINTS[i]}/{ARM_JOINTS[i + 1]}: speed {fastest:.3g} m/s is above {MAX_SPEED} m/s "
-            "(a unit error or tracker glitch?)"
-        )
+        _speed_checked(f"velocities of {ARM_JOINTS[i]}/{ARM_JOINTS[i + 1]}", velocities[i : i + 2])  # raises
     return velocities
 
 
