@@ -54,17 +54,25 @@ controller. Both splits are reported; the goal is judged on each.
 The scenarios run through :func:`vpf_qp.sweep.map_runs`: a Dask ``LocalCluster`` by default,
 an existing cluster with ``--scheduler``, or serially; the results do not depend on it.
 
-writes ``benchmarks/results/safety.md`` and ``safety.csv`` (``--figure`` also
-``docs/figures/protective_stop.png``). The full run the issue asks for is ``--per-robot 10000``;
-its duration on this machine is printed from the measured per-scenario cost.
+writes ``benchmarks/results/safety.md``, ``safety.csv`` and ``runs.csv`` (one row per scenario
+and method; ``--figure`` also ``docs/figures/protective_stop.png``). The full run the issue asks
+for is ``--per-robot 10000``; its duration on this machine is printed from the measured
+per-scenario cost. It can be split into seed chunks, run anywhere, and joined:
+
+    python benchmarks/safety.py --seed 0 --per-robot 500 --out runs/0
+    python benchmarks/safety.py --seed 500 --per-robot 500 --out runs/500
+    python benchmarks/safety.py --merge runs/0 runs/500 --out benchmarks/results
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
+import json
 import math
 import time
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -606,20 +614,93 @@ def tables(runs: list[Run], robots, methods) -> tuple[str, list[dict]]:
 
 
 def failures(runs: list[Run]) -> str:
-    """The (clairvoyantly) survivable QP+SSM runs that collided, breached or did not arrive,
-    with seeds and whether the causal rule calls them survivable."""
-    lines = []
+    """The (clairvoyantly) survivable QP+SSM runs that collided or breached, with seeds and
+    whether the causal rule calls them survivable, then the survivable runs that did not arrive,
+    counted by kind (listing them would be most of a large run)."""
+    lines, stalled = [], {}
     for r in sorted(runs, key=lambda r: (r.robot, r.seed)):
-        if r.method != "qp_ssm" or not r.survivable or (r.arrived and not r.breach and not r.collision):
+        if r.method != "qp_ssm" or not r.survivable:
             continue
-        what = "collision" if r.collision else "breach" if r.breach else "no arrival"
+        if not (r.breach or r.collision):
+            if not r.arrived:
+                stalled.setdefault(r.kind, []).append(r)
+            continue
+        what = "collision" if r.collision else "breach"
         modes = ", ".join(f"{m} {c}" for m, c in sorted(r.modes.items(), key=lambda x: -x[1]))
         causal = "yes" if r.causal_survivable else "no"
         lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {what} | {r.min_distance:.3f} | {modes} |")
-    if not lines:
-        return "None.\n"
-    return "\n".join(["| robot | seed | kind | peak hand m/s | dropout | causally survivable | outcome | min dist (m) | steps per mode |",
-                      "|---|---|---|---|---|---|---|---|---|", *lines, ""])
+    table = ["| robot | seed | kind | peak hand m/s | dropout | causally survivable | outcome | min dist (m) | steps per mode |",
+             "|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
+    kinds = [f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} |" for kind, rs in sorted(stalled.items())]
+    table += ["", "Survivable runs with no collision or breach that did not arrive, by kind:", "",
+              "| kind | runs | min dist (m, median) |", "|---|---|---|", *kinds] if kinds else []
+    return "\n".join([*table, ""])
+
+
+# --------------------------------------------------------------------------------------------
+# Per-run records: a large run in chunks (seed ranges, machines), merged into one report
+
+#: The per-run file of a results directory: one row per scenario and method.
+RUNS_FILE = "runs.csv"
+_RUN_TYPES = typing.get_type_hints(Run)
+
+
+def write_runs(path: Path, runs: list[Run], commit: str) -> None:
+    """Every run as a CSV row (``modes`` as JSON), with the commit that produced it."""
+    names = [f.name for f in dataclasses.fields(Run)]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[*names, "commit"])
+        writer.writeheader()
+        for run in runs:
+            row = dataclasses.asdict(run)
+            writer.writerow({**row, "modes": json.dumps(row["modes"]), "commit": commit})
+
+
+def _parse(name: str, text: str):
+    kind = _RUN_TYPES[name]
+    if kind is bool:
+        if text not in ("True", "False"):
+            raise ValueError(f"{name}: expected True or False, got {text!r}")
+        return text == "True"
+    return json.loads(text) if name == "modes" else kind(text)
+
+
+def read_runs(path: Path) -> tuple[list[Run], set[str]]:
+    """The runs of a :func:`write_runs` file and the commits they came from."""
+    names = [f.name for f in dataclasses.fields(Run)]
+    runs, commits = [], set()
+    with open(path, newline="") as f:
+        for i, row in enumerate(csv.DictReader(f), start=2):
+            missing = [n for n in (*names, "commit") if n not in row]
+            if missing:
+                raise SystemExit(f"{path}:{i}: missing columns {missing}")
+            try:
+                runs.append(Run(**{n: _parse(n, row[n]) for n in names}))
+            except ValueError as error:
+                raise SystemExit(f"{path}:{i}: {error}") from None
+            commits.add(row["commit"])
+    return runs, commits
+
+
+def merge(directories: list[Path]) -> tuple[list[Run], list[str]]:
+    """The runs of several results directories, refused when two hold the same (robot, seed,
+    method) or when they come from different commits (their numbers would not be one planner's)."""
+    runs, commits, where = [], set(), {}
+    for directory in directories:
+        path = directory / RUNS_FILE
+        if not path.is_file():
+            raise SystemExit(f"--merge: {path} does not exist (run benchmarks/safety.py --out {directory} first)")
+        chunk, chunk_commits = read_runs(path)
+        for run in chunk:
+            key = (run.robot, run.seed, run.method)
+            if key in where:
+                raise SystemExit(f"--merge: {key} is in both {where[key]} and {directory}: chunks must not overlap")
+            where[key] = directory
+        runs += chunk
+        commits |= chunk_commits
+    if len(commits) > 1:
+        raise SystemExit(f"--merge: the chunks come from different commits {sorted(commits)}")
+    return runs, sorted(commits)
 
 
 # --------------------------------------------------------------------------------------------
@@ -673,6 +754,33 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 # Command line
 
 
+def report(runs: list[Run], robots, methods, command: str, out: Path) -> str:
+    """Write ``safety.md``, ``safety.csv`` and ``runs.csv`` of ``runs`` to ``out``; return the report."""
+    env = bench.environment()
+    table, rows = tables(runs, robots, methods)
+    header = [
+        "# Monte Carlo safety suite (benchmarks/safety.py)", "",
+        f"{env['date']}, {env['machine']}, load average {env['load average (1, 5, 15 min)']}; Python {env['python']}; "
+        f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}.", "",
+        command, "",
+        f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
+        "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
+        "moved. Survivable: no certain breach under the retreat-capacity rule (benchmarks/safety.py), with the "
+        "arm's reaction clock started at the first frame that shows the motion (causal) or at the onset "
+        "itself (clairvoyant, the earlier rule).", "",
+    ]
+    text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
+            + failures(runs))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "safety.md").write_text(text)
+    with open(out / "safety.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[*rows[0], *env])
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({**row, **env})
+    return text
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-robot", type=int, default=75, help="scenarios per robot (the full run: 10000)")
@@ -680,7 +788,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--seed", type=int, default=0, help="first scenario seed of each robot")
     sweep.add_executor_arguments(parser)
-    parser.add_argument("--out", type=Path, default=RESULTS, help="directory of safety.md and safety.csv")
+    parser.add_argument("--out", type=Path, default=RESULTS, help=f"directory of safety.md, safety.csv and {RUNS_FILE}")
+    parser.add_argument("--merge", type=Path, nargs="+", metavar="DIR",
+                        help=f"run nothing: report the {RUNS_FILE} of these directories (disjoint chunks of one commit) together")
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
     parser.add_argument("--retreat-derate", type=float, default=None,
                         help="PlannerConfig.retreat_derate for every method (0: no braking-distance bound; default: the config's)")
@@ -690,41 +800,33 @@ def main(argv: list[str] | None = None) -> None:
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         parser.error(f"unknown methods {unknown}; expected some of {list(METHODS)}")
-    tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
-    start = time.perf_counter()
-    results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
-                             note=lambda task: f"{task[0]} seed {task[1]}")
-    runs: list[Run] = [run for result in results for run in result]
-    wall = time.perf_counter() - start
-    env = bench.environment()
-    table, rows = tables(runs, robots, methods)
-    per_scenario = wall / max(len(tasks), 1)
-    full_hours = per_scenario * 10000 * len(robots) / 3600.0
-    cpu = sum(r.seconds for r in runs)
-    header = [
-        "# Monte Carlo safety suite (benchmarks/safety.py)", "",
-        f"{env['date']}, {env['machine']}, load average {env['load average (1, 5, 15 min)']}; Python {env['python']}; "
-        f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}.", "",
-        f"`python benchmarks/safety.py --per-robot {args.per_robot} --robots {args.robots} --seed {args.seed} "
-        f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
-        f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
-        f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {cpu:.0f} s of runs). "
-        f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here.", "",
-        f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
-        "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Survivable: no certain breach under the retreat-capacity rule (benchmarks/safety.py), with the "
-        "arm's reaction clock started at the first frame that shows the motion (causal) or at the onset "
-        "itself (clairvoyant, the earlier rule).", "",
-    ]
-    text = "\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions, breaches, non-arrivals\n\n" + failures(runs)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "safety.md").write_text(text)
-    with open(args.out / "safety.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=[*rows[0], *env])
-        writer.writeheader()
-        for row in rows:
-            writer.writerow({**row, **env})
-    print(text)
+    if args.merge:
+        runs, commits = merge(args.merge)
+        robots = [r for r in ROBOTS if any(run.robot == r for run in runs)]
+        methods = tuple(m for m in METHODS if any(run.method == m for run in runs))
+        seeds = {robot: len({run.seed for run in runs if run.robot == robot}) for robot in robots}
+        command = (f"`python benchmarks/safety.py --merge {' '.join(str(d) for d in args.merge)}`: {len(args.merge)} chunks "
+                   f"of commit {', '.join(commits)}, scenarios per robot {seeds}.")
+    else:
+        tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
+        start = time.perf_counter()
+        results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
+                                 note=lambda task: f"{task[0]} seed {task[1]}")
+        runs = [run for result in results for run in result]
+        wall = time.perf_counter() - start
+        per_scenario = wall / max(len(tasks), 1)
+        full_hours = per_scenario * 10000 * len(robots) / 3600.0
+        command = (
+            f"`python benchmarks/safety.py --per-robot {args.per_robot} --robots {args.robots} --seed {args.seed} "
+            f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
+            f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
+            f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {sum(r.seconds for r in runs):.0f} s of runs). "
+            f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here; "
+            f"it can be run in seed chunks (--seed, --out) on several machines and joined with --merge."
+        )
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_runs(args.out / RUNS_FILE, runs, bench.environment()["commit"])
+    print(report(runs, robots, methods, command, args.out))
     if args.figure:
         protective_stop_figure(FIGURE)
         print(f"wrote {FIGURE}")

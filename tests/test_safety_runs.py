@@ -1,0 +1,70 @@
+"""benchmarks/safety.py's per-run records: a large run split in seed chunks and merged gives
+the report of the whole run, and chunks that overlap or mix commits are refused."""
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import safety  # noqa: E402
+
+METHODS = ("qp_ssm", "pinv")
+
+
+@pytest.fixture(scope="module")
+def runs() -> list[safety.Run]:
+    """Two short scenarios per robot on two robots, two methods."""
+    return [run for robot in ("mico2", "ur5") for seed in (0, 1) for run in safety.evaluate((robot, seed, METHODS, True))]
+
+
+def _fields(runs) -> list[dict]:
+    """The runs as dicts in (robot, seed, method) order, nan as None (nan != nan)."""
+    rows = [dataclasses.asdict(r) for r in sorted(runs, key=lambda r: (r.robot, r.seed, r.method))]
+    return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()} for row in rows]
+
+
+def _chunk(path: Path, runs, commit="abc1234") -> Path:
+    path.mkdir()
+    safety.write_runs(path / safety.RUNS_FILE, runs, commit)
+    return path
+
+
+def test_runs_survive_the_file_exactly(tmp_path, runs):
+    back, commits = safety.read_runs(_chunk(tmp_path / "all", runs) / safety.RUNS_FILE)
+    assert commits == {"abc1234"}
+    assert _fields(back) == _fields(runs)  # every field, the modes dict and nan times to goal included
+    assert any(math.isnan(r.time_to_goal) for r in back)
+
+
+def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
+    chunks = [_chunk(tmp_path / "a", [r for r in runs if r.seed == 0]), _chunk(tmp_path / "b", [r for r in runs if r.seed == 1])]
+    merged, commits = safety.merge(chunks)
+    assert commits == ["abc1234"]
+    assert _fields(merged) == _fields(runs)
+    assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
+
+
+def test_overlapping_chunks_are_refused(tmp_path, runs):
+    a = _chunk(tmp_path / "a", runs[:3])
+    b = _chunk(tmp_path / "b", runs[2:])
+    with pytest.raises(SystemExit, match="chunks must not overlap"):
+        safety.merge([a, b])
+
+
+def test_chunks_of_different_commits_are_refused(tmp_path, runs):
+    a = _chunk(tmp_path / "a", runs[:2], "abc1234")
+    b = _chunk(tmp_path / "b", runs[2:], "def5678")
+    with pytest.raises(SystemExit, match="different commits"):
+        safety.merge([a, b])
+
+
+def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
+    with pytest.raises(SystemExit, match="does not exist"):
+        safety.merge([tmp_path / "nowhere"])
+    path = _chunk(tmp_path / "a", runs[:1]) / safety.RUNS_FILE
+    path.write_text(path.read_text().replace(",True,", ",yes,", 1))
+    with pytest.raises(SystemExit, match=r"runs.csv:2: .*expected True or False"):
+        safety.read_runs(path)
