@@ -26,26 +26,23 @@ QP+SSM only), protective stops (after the first frame: every run starts stale), 
 :mod:`vpf_qp.sim`) and time to goal. A run lasts until the person's motion has ended and the
 arm has arrived, or until the scenario's duration.
 
-Survivability (:func:`unavoidable_breach`), from the true motion and the start pose alone: a
-scenario is *unsurvivable* when a breach of d_safe is certain whatever the joints do within
-their limits. theta_j(tau) = a tau^2 / 2 (tau < v / a), else v tau - v^2 / (2 a), with
-a = ddq_max_j, v = dq_max_j, is the most joint j can turn from rest in tau. A point p0 of a link
-axis is then within rho sum_j theta_j of p0 (rho: the chain of joint offsets plus p's distance
-from its own joint, a bound on its distance from every axis that moves it; all joints are
-revolute), and within p0 + Z + B(rho (sum_j theta_j)^2 / 2), Z = {J s : |s_j| <= theta_j} the
-first-order reachable zonotope. When the whole ball, or every vertex of Z plus the remainder,
-lies closer to one true arm capsule's axis than r_link + r_arm + d_safe, the breach is certain.
-tau runs from t = 0 (rigorous: every run starts at rest in the start pose) and from the
-person's onset (the arm taken at rest in its start pose then: the person sets off within
-``ONSET_MAX``, and the runs record how far the arm had moved, ``Run.moved_at_onset``). The rule
-is conservative (only certain losses) but clairvoyant: it lets the arm react at the onset
-itself, which no controller fed by the sensor can.
-
-The causal rule (:func:`seen_at`) is the same test with the onset clock started where the
-motion can first be known at all: the delivery of the first frame captured after the onset (its
-latency, the frame grid, and frames lost at that moment all delay it). It credits no filter
-delay (a better tracker could have less), so it too names only certain losses, for any causal
-controller. Both splits are reported; the goal is judged on each.
+Survivability (:func:`certain_breach`), judged per run from the run's own state: a run is
+*unsurvivable* when, from its joint state (q, last command) at the moment a reaction could
+start, a breach of d_safe is certain whatever the joints command from then on within their
+limits, against the true motion. Each joint's reachable offsets at a later tick form an interval
+(:func:`joint_reach`: every command within ``ddq_max dt`` of the one before and within
+``dq_max``, cut by the position limits), so the reachable configurations are a box; by the
+product of exponentials about the joint axes at q (:class:`ArmReach`) a link point's position
+is exact for any offset, and its distance to the arm is Lipschitz in the offsets with the
+point's lever (all joints revolute). A branch and bound over the box (:func:`_box_proof`)
+either finds a configuration that escapes, proves that the whole box breaches (a certain
+breach at that tick), or runs out of budget (no proof). Two reaction times: the person's onset
+(``survivable``, the clairvoyant rule: the arm reacts when the motion begins, which nothing fed
+by the sensor can) and :func:`seen_at` (``causal_survivable``: the delivery of the first frame
+captured after the onset; latency, the frame grid and lost frames delay it; no filter delay is
+charged, so the rule holds for any causal controller). A proof only names certain losses, so
+a run called lost always went below d_safe (the tests check it on runs that did not breach);
+runs that never went below d_safe are survivable without a proof (``run_case(judge=...)``).
 
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--executor dask|serial] [--scheduler tcp://host:8786] [--workers 2]
@@ -300,44 +297,70 @@ def _pinocchio_configuration(model, q: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class RetreatModel:
-    """What the arm can do from rest at its start pose: sample points of the link axes
-    ``points`` (P, 3) m with their link ``radii`` (P,), Jacobians ``jacobians`` (P, 3, nv) and
-    ``levers`` (P,) m, a bound on each point's distance from every joint that moves it (the
-    joints ``moved_by`` (P, nv) bool, those up to its link's in the serial chain; the
-    chain of joint offsets plus the point's distance from its own joint's origin: constant
-    under any motion, all joints being revolute)."""
+class ArmReach:
+    """The arm as rigid links at a configuration ``q``, for the survivability proof.
+
+    ``points`` (P, 3) m: samples of the link axes, with their link ``radii`` (P,);
+    ``moved_by`` (P, nv) bool, the joints that move each point (those up to its link's in the
+    serial chain); ``levers`` (P,) m, a bound on each point's distance from every axis that
+    moves it (the chain of joint offsets plus the point's distance from its own joint's origin:
+    constant under any motion); ``axes`` and ``centres`` (nv, 3), each joint's unit axis and a
+    point on it, world frame, at ``q``. By the product of exponentials, the configuration
+    q + delta puts a point at R_0(delta_0) R_1(delta_1) ... R_k(delta_k) p, R_j the rotation
+    about joint j's axis *at q* (every joint of the suite's arms is revolute)."""
 
     points: np.ndarray
     radii: np.ndarray
-    jacobians: np.ndarray
-    levers: np.ndarray
     moved_by: np.ndarray
+    levers: np.ndarray
+    axes: np.ndarray
+    centres: np.ndarray
 
     @classmethod
-    def at(cls, robot, q0: np.ndarray, points_per_capsule: int = 9) -> "RetreatModel":
+    def at(cls, robot, q: np.ndarray, points_per_capsule: int = 9) -> "ArmReach":
         model = robot.model
-        robot.update(q0)
+        robot.update(q)
         A, B, R = robot.capsule_segments()
         s = np.linspace(0.0, 1.0, points_per_capsule)
         points = (A[:, None, :] + s[None, :, None] * (B - A)[:, None, :]).reshape(-1, 3)
         capsule = np.repeat(np.arange(robot.num_capsules), points_per_capsule)
-        jacobians = robot.point_jacobians(capsule, points).copy()
         data = model.createData()
-        pin.forwardKinematics(model, data, _pinocchio_configuration(model, q0))
+        pin.computeJointJacobians(model, data, _pinocchio_configuration(model, q))
         offsets = np.array([0.0] + [np.linalg.norm(model.jointPlacements[j].translation) for j in range(1, model.njoints)])
         joint = np.asarray(robot.capsule_link)[capsule] + 1
         own = np.linalg.norm(points - np.array([data.oMi[int(j)].translation for j in joint]), axis=1)
         levers = own + np.array([offsets[2 : j + 1].sum() for j in joint])  # from joint 1 (the farthest)
+        axes, centres = np.zeros((robot.nv, 3)), np.zeros((robot.nv, 3))
+        for j in range(1, model.njoints):
+            column = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)[:, model.joints[j].idx_v]
+            norm = np.linalg.norm(column[3:])  # the twist (v, w) of a revolute joint: v = -w x c
+            axes[j - 1], centres[j - 1] = column[3:] / norm, np.cross(column[3:], column[:3]) / norm**2
         moved_by = np.arange(robot.nv)[None, :] <= (joint - 1)[:, None]
-        return cls(points, np.repeat(R, points_per_capsule), jacobians, levers, moved_by)
+        return cls(points, np.repeat(R, points_per_capsule), moved_by, levers, axes, centres)
+
+    def moved(self, rows: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        """Where the points ``rows`` (N,) go under the joint offsets ``delta`` (N, nv) rad."""
+        p = self.points[rows].copy()
+        angles = np.where(self.moved_by[rows], delta, 0.0)
+        for j in np.flatnonzero(angles.any(axis=0))[::-1]:  # distal joints first, about their axes at q
+            (wx, wy, wz), r = self.axes[j], p - self.centres[j]
+            cos, sin = np.cos(angles[:, j])[:, None], np.sin(angles[:, j])[:, None]
+            cross = np.stack((wy * r[:, 2] - wz * r[:, 1], wz * r[:, 0] - wx * r[:, 2], wx * r[:, 1] - wy * r[:, 0]), axis=1)
+            p = self.centres[j] + r * cos + cross * sin + (r @ self.axes[j])[:, None] * self.axes[j] * (1.0 - cos)
+        return p
 
 
-def max_joint_travel(t: float, ddq_max: np.ndarray, dq_max: np.ndarray) -> np.ndarray:
-    """The most each joint can turn (rad) in ``t`` s from rest under its acceleration and
-    velocity limits."""
-    ramp = dq_max / ddq_max
-    return np.where(t < ramp, 0.5 * ddq_max * t * t, dq_max * t - 0.5 * dq_max * ramp)
+def joint_reach(steps: int, dq0: np.ndarray, ddq_max: np.ndarray, dq_max: np.ndarray, dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
+    """(steps + 1, nv) least and largest displacements (rad) of each joint after 0..steps ticks
+    of the closed loop from the last command ``dq0`` (rad/s): each command within ``ddq_max dt``
+    (+ the suite's ``LIMIT_TOLERANCE``) of the one before and within ``dq_max`` (or |dq0| if
+    faster), held for dt. Every displacement in between is reachable at that tick."""
+    cap = np.maximum(dq_max, np.abs(dq0))
+    rise = (ddq_max * dt + LIMIT_TOLERANCE) * np.arange(1, steps + 1)[:, None]
+    zero = np.zeros((1, len(dq0)))
+    high = np.concatenate((zero, np.cumsum(np.minimum(dq0 + rise, cap), axis=0) * dt))
+    low = np.concatenate((zero, np.cumsum(np.maximum(dq0 - rise, -cap), axis=0) * dt))
+    return low, high
 
 
 def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -354,54 +377,80 @@ def seen_at(case: Case) -> float:
     return min((f.delivery for f in case.stream().frames(0.0, case.duration) if f.capture > case.onset), default=math.inf)
 
 
-def unavoidable_breach(robot, case: Case, d_safe: float, dt: float = DT, *,
-                       react_at: float | None = None) -> tuple[float, str] | None:
-    """The first tick (s) at which a breach of ``d_safe`` is certain, and the clock that proved
-    it (``"from_start"``: any motion from rest at t = 0; ``"from_onset"``: any motion from rest
-    in the start pose at ``react_at``, by default the person's onset: the clairvoyant rule;
-    :func:`seen_at` gives the causal one), or None when the scenario is survivable.
+#: How far past the reaction (s) the survivability proof looks: a later certain breach would
+#: need a person covering a link's whole reach of joint travel; stopping earlier proves less.
+PROOF_HORIZON = 4.0
+#: Boxes the branch and bound may evaluate per candidate point and tick; over it, no proof.
+PROOF_BUDGET = 4000
 
-    A point p0 of a link axis can be anywhere within rho sum_j theta_j of p0 (the joints that
-    move it), and in
-    p0 + Z + B(e): Z the zonotope
-    {J s : |s_j| <= theta_j} of the joint travels (first order, exact directions) and e =
-    rho (sum_j theta_j)^2 / 2 the second-order remainder (|d^2 p / dq_i dq_j| <= rho for a
-    revolute chain). Distance to a segment is convex, so its largest value over Z is at a
-    vertex: when every vertex, plus e, lies closer to one arm capsule's axis than
-    r_link + r_arm + d_safe (or the whole ball is), the link surface breaches d_safe whatever
-    the joints did.
-    """
-    react_at = case.onset if react_at is None else react_at
-    model = RetreatModel.at(robot, case.q_start)
-    ddq = PlannerConfig().ddq_limits(robot.nv)
-    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * robot.nv)).reshape(robot.nv, -1).T  # (2^nv, nv)
-    limit = model.radii[:, None] + ARM_RADII[None] + d_safe  # (P, 3)
-    for t in np.arange(0.0, case.duration + 1e-9, dt):
-        joints = case.joints(t)
-        a, b = joints[:3], joints[1:]
-        near = _point_segment_distance(model.points, a, b) < limit  # p0 itself must be inside
-        rows = np.flatnonzero(near.any(axis=1))
-        if not rows.size:
-            continue
-        for clock, elapsed in (("from_start", t), ("from_onset", max(t - react_at, 0.0))):
-            theta = max_joint_travel(elapsed, ddq, robot.dq_max)
-            # Lever bound: p stays within sum_j rho theta_j of p0 (any direction).
-            travel = model.moved_by[rows] @ theta  # (rows,) sum of the travels of the joints that move p
-            ball = model.levers[rows] * travel
-            if np.any(_point_segment_distance(model.points[rows], a, b) + ball[:, None] < limit[rows]):
-                return float(t), clock
-            remainder = 0.5 * model.levers[rows] * travel**2
-            if remainder.min() >= limit.max():  # the first-order set cannot prove more
-                continue
-            vertices = model.points[rows, None, :] + np.einsum("pin,vn->pvi", model.jacobians[rows], signs * theta)
-            worst = _point_segment_distance(vertices.reshape(-1, 3), a, b).reshape(len(rows), -1, 3).max(axis=1)
-            if np.any(worst + remainder[:, None] < limit[rows]):
-                return float(t), clock
+
+def _gap(reach: ArmReach, rows: np.ndarray, delta: np.ndarray, a: np.ndarray, b: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """(N,) distance of each moved point to the nearest true arm capsule's axis, less its limit
+    (negative: a breach of d_safe)."""
+    return (_point_segment_distance(reach.moved(rows, delta), a, b) - limit[rows]).min(axis=1)
+
+
+def _box_proof(reach: ArmReach, rows: np.ndarray, low: np.ndarray, high: np.ndarray, a: np.ndarray, b: np.ndarray,
+               limit: np.ndarray, budget: int = PROOF_BUDGET) -> int | None:
+    """A point of ``rows`` that breaches for every joint offset in the box [low, high] (nv,),
+    or None. Branch and bound over boxes: the gap is Lipschitz in the offsets with the point's
+    lever, so a box whose centre gap + lever * sum(half-widths) < 0 breaches throughout; a
+    centre with a gap >= 0 is an escape for that point; other boxes are halved along their widest
+    side."""
+    half0 = np.where(reach.moved_by[rows], (high - low) / 2.0, 0.0)
+    box_row, centre, half = rows.copy(), np.broadcast_to((low + high) / 2.0, half0.shape).copy(), half0
+    alive = {int(r) for r in rows}
+    used = 0
+    while box_row.size:
+        used += box_row.size
+        if used > budget * len(rows):
+            return None
+        gap = _gap(reach, box_row, centre, a, b, limit)
+        escaped = set(box_row[gap >= 0.0].tolist())
+        alive -= escaped
+        open_ = np.isin(box_row, list(alive)) & (gap + reach.levers[box_row] * half.sum(axis=1) >= 0.0)
+        for r in alive - set(box_row[open_].tolist()):
+            return r  # every box of this point is inside the breach region
+        box_row, centre, half = box_row[open_], centre[open_], half[open_]
+        split = np.argmax(half, axis=1)
+        index = np.arange(box_row.size)
+        half = half.copy()
+        half[index, split] /= 2.0
+        left, right = centre.copy(), centre.copy()
+        left[index, split] -= half[index, split]
+        right[index, split] += half[index, split]
+        box_row, centre, half = np.concatenate((box_row, box_row)), np.concatenate((left, right)), np.concatenate((half, half))
     return None
 
 
-# --------------------------------------------------------------------------------------------
-# The tracked closed loop
+def certain_breach(robot, case: Case, q: np.ndarray, dq: np.ndarray, tick: int, last_tick: int, d_safe: float,
+                   dt: float = DT) -> float | None:
+    """The first tick time (s) at which a breach of ``d_safe`` is certain for a closed loop in
+    the state ``q`` (rad), last command ``dq`` (rad/s), at ``tick``, whatever it commands from
+    then on within the joint limits, against the case's true motion; None when none is proven
+    by ``last_tick`` (or within :data:`PROOF_HORIZON`).
+
+    The offsets a joint can reach at each tick form an interval (:func:`joint_reach`, within the
+    position limits), so the configurations reachable at a tick are a box; a breach is certain
+    when one link point breaches over the whole box (:func:`_box_proof`). Exact up to the
+    branch and bound's budget, which only ever withholds a proof: what it names is certain."""
+    reach = ArmReach.at(robot, q)
+    ddq = PlannerConfig().ddq_limits(robot.nv)
+    end = min(last_tick, tick + int(round(PROOF_HORIZON / dt)))
+    low, high = joint_reach(max(end - tick, 0), np.asarray(dq, dtype=float), ddq, robot.dq_max, dt)
+    below, above = robot.q_lower - q, robot.q_upper - q
+    limit = reach.radii[:, None] + ARM_RADII[None] + d_safe  # (P, 3)
+    for k in range(tick, end + 1):
+        lo, hi = np.maximum(low[k - tick], below), np.minimum(high[k - tick], above)
+        lo, hi = np.where(lo <= hi, lo, low[k - tick]), np.where(lo <= hi, hi, high[k - tick])  # unclipped if empty
+        joints = case.joints(k * dt)
+        a, b = joints[:3], joints[1:]
+        # A point farther than its lever times its joints' reach can escape: no proof possible.
+        travel = reach.moved_by @ np.maximum(np.abs(lo), np.abs(hi))
+        rows = np.flatnonzero((_point_segment_distance(reach.points, a, b) - limit - (reach.levers * travel)[:, None] < 0.0).any(axis=1))
+        if rows.size and _box_proof(reach, rows, lo, hi, a, b, limit) is not None:
+            return k * dt
+    return None
 
 
 @dataclass
@@ -412,6 +461,7 @@ class Run:
     seed: int
     kind: str
     method: str
+    #: No certain breach from the run's own state at the person's onset (the clairvoyant rule).
     survivable: bool
     min_distance: float
     collision: bool
@@ -428,7 +478,8 @@ class Run:
     dropout: float
     moved_at_onset: float = 0.0
     modes: dict[str, int] = field(default_factory=dict)
-    #: Survivable under the causal rule too (the onset known only once a frame shows it).
+    #: No certain breach from the run's state when the first frame showing the motion arrives
+    #: (the causal rule).
     causal_survivable: bool = True
 
 
@@ -451,12 +502,15 @@ def make_planner(robot, method: str, retreat_derate: float | None = None) -> vpf
     return vpf_qp.Planner(robot, config, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
 
 
-def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, survivable: bool, *,
-             frames=None, record: Record | None = None, dt: float = DT) -> Run:
+def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
+             frames=None, record: Record | None = None, dt: float = DT, judge: str = "breached") -> Run:
     """Closed loop of ``planner`` (its tracker fed from the case's stream) on ``case``.
 
     ``frames`` replaces the stream's frames (the dropped-stream figure); ``record`` collects the
-    time series."""
+    time series. ``judge``: whether the run's survivability under both rules is proven from its
+    own state at the onset and at :func:`seen_at` (:func:`certain_breach`): ``"breached"`` (the
+    default) for the runs that went below d_safe only -- a run that did not cannot have had a
+    certain breach, so the others are survivable without the proof -- ``"all"``, or ``"none"``."""
     start = time.perf_counter()
     planner.reset()
     planner.tracker.reset()
@@ -469,8 +523,13 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, survivable
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
     k, ends0, moved_at_onset = 0, None, 0.0
+    react = {"survivable": case.onset, "causal_survivable": seen_at(case)} if judge != "none" else {}
+    states = {}
     for k in range(n):
         t = k * dt
+        for rule, at in react.items():  # the state the loop is in when it could first react
+            if rule not in states and t >= at:
+                states[rule] = (k, q.copy(), dq_prev.copy())
         while i_frame < len(frames) and frames[i_frame].delivery <= t:
             planner.tracker.update(frames[i_frame].capture, frames[i_frame].joints)
             i_frame += 1
@@ -514,13 +573,17 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, survivable
                 break
         q = robot.integrate(q, dq, dt)
         dq_prev = dq
+    d_safe = config.d_safe
+    prove = judge == "all" or min_d < d_safe
+    verdicts = {rule: certain_breach(robot, case, *states[rule][1:], states[rule][0], k, d_safe) is None
+                if prove and rule in states else True for rule in react}
     return Run(
-        robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=survivable,
+        robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=verdicts.get("survivable", True),
         min_distance=min_d, collision=min_d < 0.0, breach=min_d < config.d_safe - BREACH_TOLERANCE,
         ssm_violations=ssm_violations, protective_stops=stops, arrived=not math.isnan(arrival),
         time_to_goal=arrival, finite=finite, accel_excess=max(accel_excess, 0.0), steps=k + 1,
         seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
-        moved_at_onset=moved_at_onset, modes=modes,
+        moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
     )
 
 
@@ -539,17 +602,12 @@ def evaluate(task: tuple) -> list[Run]:
         _ROBOTS[name] = load_robot(name)
     robot = _ROBOTS[name]
     case = draw_case(robot, seed, short=short)
-    d_safe = PlannerConfig().d_safe
-    survivable = unavoidable_breach(robot, case, d_safe) is None
-    causal = survivable and unavoidable_breach(robot, case, d_safe, react_at=seen_at(case)) is None
     runs = []
     for method in methods:
         key = (name, method, retreat_derate)
         if key not in _PLANNERS:
             _PLANNERS[key] = make_planner(robot, method, retreat_derate)
-        run = run_case(robot, _PLANNERS[key], case, method, survivable)
-        run.causal_survivable = causal
-        runs.append(run)
+        runs.append(run_case(robot, _PLANNERS[key], case, method))
     return runs
 
 
@@ -720,7 +778,7 @@ def protective_stop_figure(path: Path, robot_name: str = "mico2", seed: int = 56
     stream = SkeletonStream(case.trajectories, seed=seed, noise=case.noise, dropout=0.0, latency=(0.05, 0.1))
     frames = [f for f in stream.frames(0.0, case.duration) if not gap[0] <= f.capture < gap[1]]
     record = Record()
-    run_case(robot, make_planner(robot, "qp_ssm"), case, "qp_ssm", True, frames=frames, record=record)
+    run_case(robot, make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames, record=record, judge="none")
     t = np.array(record.t)
     stop = np.array([m == "protective_stop" for m in record.mode])
     fig = Figure(figsize=(8, 6.5))
@@ -765,9 +823,9 @@ def report(runs: list[Run], robots, methods, command: str, out: Path) -> str:
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Survivable: no certain breach under the retreat-capacity rule (benchmarks/safety.py), with the "
-        "arm's reaction clock started at the first frame that shows the motion (causal) or at the onset "
-        "itself (clairvoyant, the earlier rule).", "",
+        "moved. Survivable: no certain breach of d_safe provable from the run's own joint state (benchmarks/safety.py, "
+        "certain_breach) at the delivery of the first frame that shows the motion (causal) or at the onset itself "
+        "(clairvoyant); the sets are per run, so they differ between methods.", "",
     ]
     text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
             + failures(runs))

@@ -46,32 +46,114 @@ def test_some_scenarios_are_classified_unsurvivable(runs):
     assert lost, "the survivability rule never fired: the classification is not exercised"
     assert len(lost) < len(runs) / 2
     causal = [r for r in runs if not r.causal_survivable]
-    assert len(causal) > len(lost), "the causal rule never named a scenario the clairvoyant one survives"
+    assert causal, "the causal rule never fired"
     assert len(causal) < len(runs) / 2
+    assert {(r.robot, r.seed) for r in causal} - {(r.robot, r.seed) for r in lost}, \
+        "the later reaction of the causal rule never lost a run the clairvoyant one survives"
+    assert all(r.min_distance < PlannerConfig().d_safe for r in lost + causal)  # what a proof says must happen
+
+
+@pytest.mark.parametrize("robot_name", ["mico2", "jaco2", "panda", "ur5"])
+def test_the_proof_moves_link_points_exactly_as_the_kinematics(robot_name):
+    """ArmReach's product of exponentials about the axes at q is the robot's forward kinematics."""
+    robot = load_robot(robot_name)
+    rng = np.random.default_rng(1)
+    q = robot.q_home + rng.uniform(-0.3, 0.3, robot.nv)
+    reach = safety.ArmReach.at(robot, q)
+    rows = np.arange(len(reach.points))
+    s = np.linspace(0.0, 1.0, len(rows) // robot.num_capsules)
+    for _ in range(20):
+        delta = rng.uniform(-2.0, 2.0, robot.nv)
+        robot.update(q + delta, check=False)
+        A, B, _ = robot.capsule_segments()
+        truth = (A[:, None] + s[None, :, None] * (B - A)[:, None]).reshape(-1, 3)
+        moved = reach.moved(rows, np.tile(delta, (len(rows), 1)))
+        assert np.abs(moved - truth).max() < 1e-12
+        # the Lipschitz bound the proof relies on: each joint moves a point by at most its lever
+        assert np.all(np.linalg.norm(moved - reach.points, axis=1) <= reach.levers * (reach.moved_by @ np.abs(delta)) + 1e-9)
+
+
+def test_joint_reach_is_the_range_of_the_extreme_command_sequences():
+    """The interval of a joint's offsets after n ticks is spanned by accelerating (or braking)
+    at the limit every tick, capped at the speed limit; random admissible sequences stay inside."""
+    rng = np.random.default_rng(2)
+    ddq, dq_max, dt = np.array([2.0, 2.0]), np.array([1.0, 1.0]), safety.DT
+    dq0 = np.array([0.7, -1.0])
+    low, high = safety.joint_reach(60, dq0, ddq, dq_max, dt)
+    for _ in range(200):
+        v, x = dq0.copy(), np.zeros(2)
+        for k in range(1, 61):
+            v = np.clip(v + rng.uniform(-1.0, 1.0, 2) * ddq * dt, -dq_max, dq_max)
+            x = x + v * dt
+            assert np.all(low[k] - 1e-12 <= x) and np.all(x <= high[k] + 1e-12)
+    v = dq0.copy(); x = np.zeros(2)
+    for k in range(1, 61):  # full acceleration: the upper end
+        v = np.minimum(v + ddq * dt, dq_max)
+        x = x + v * dt
+    assert np.allclose(x, high[60], atol=1e-4)  # LIMIT_TOLERANCE per tick is the only difference
+
+
+def test_the_box_proof_never_names_a_point_with_an_escape():
+    """Branch and bound over random boxes and arm placements: whenever it names a point, no
+    sampled configuration of the box takes that point out of the breach region."""
+    robot = load_robot("panda")
+    rng = np.random.default_rng(3)
+    reach = safety.ArmReach.at(robot, robot.q_home)
+    limit = reach.radii[:, None] + safety.ARM_RADII[None] + 0.05
+    proofs = 0
+    for _ in range(60):
+        k = int(rng.integers(len(reach.points)))
+        centre = reach.points[k] + rng.normal(0.0, 0.05, 3)
+        a = centre + rng.normal(0.0, 0.1, (3, 3))
+        b = a + rng.normal(0.0, 0.15, (3, 3))
+        width = rng.uniform(0.0, 0.4, robot.nv)
+        low, high = -width * rng.uniform(0, 1, robot.nv), width * rng.uniform(0, 1, robot.nv)
+        named = safety._box_proof(reach, np.arange(len(reach.points)), low, high, a, b, limit)
+        if named is None:
+            continue
+        proofs += 1
+        delta = rng.uniform(low, high, (2000, robot.nv))
+        assert np.all(safety._gap(reach, np.full(2000, named), delta, a, b, limit) < 0.0)
+    assert proofs >= 5, "the random boxes never gave a proof: the test exercises nothing"
 
 
 @pytest.mark.parametrize("robot_name", ["mico2", "panda"])
-def test_the_survivability_rule_only_loses_scenarios_when_the_reaction_comes_later(robot_name):
-    """The causal rule starts the arm's clock at the first delivered frame that shows the
-    motion: never before the onset plus the stream's least latency (50 ms), and a later reaction
-    can turn a survivable scenario into a lost one, never the other way round."""
+def test_every_run_called_lost_went_below_d_safe(robot_name):
+    """The proof judged on every run, not only the breached ones: a certain breach that the run
+    did not show would be a wrong proof. Short scenarios, a QP and a pinv controller."""
     robot = load_robot(robot_name)
     d_safe = PlannerConfig().d_safe
-    for seed in range(8):
-        case = safety.draw_case(robot, seed, short=True)
-        seen = safety.seen_at(case)
-        assert seen >= case.onset + 0.05
-        verdicts = [safety.unavoidable_breach(robot, case, d_safe, react_at=case.onset + delay) is None
-                    for delay in (0.0, 0.15, 0.4)]
-        assert verdicts == sorted(verdicts, reverse=True), (seed, verdicts)
-        assert (safety.unavoidable_breach(robot, case, d_safe) is None) == verdicts[0]  # the default: the onset
+    judged = []
+    for method in ("qp_ssm", "pinv"):
+        planner = safety.make_planner(robot, method)
+        for seed in range(10):
+            case = safety.draw_case(robot, seed, short=True)
+            judged.append(safety.run_case(robot, planner, case, method, judge="all"))
+    lost = [r for r in judged if not (r.survivable and r.causal_survivable)]
+    assert all(r.min_distance < d_safe for r in lost), [(r.method, r.seed, r.min_distance) for r in lost if r.min_distance >= d_safe]
+    assert lost and len(lost) < len(judged), "the rule named none or all: not exercised"
+
+
+def test_the_proof_starts_from_the_runs_own_state():
+    """jaco2 78: the arm had moved 0.2 rad towards its goal when the first frame showing the
+    reach arrived, and kept d_safe; a proof from the start pose at rest calls it lost."""
+    robot = load_robot("jaco2")
+    case = safety.draw_case(robot, 78)
+    run = safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", judge="all")
+    assert run.min_distance >= PlannerConfig().d_safe
+    assert run.survivable and run.causal_survivable
+    assert run.moved_at_onset > 0.02
+    at_rest = safety.certain_breach(robot, case, case.q_start, np.zeros(robot.nv), int(np.ceil(safety.seen_at(case) / safety.DT)),
+                                    run.steps, PlannerConfig().d_safe)
+    assert at_rest is not None
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (docs/safety_results.md): fast hands reaching at links near the base, lunges, and "
-    "slow forearm sweeps over the base links breach d_safe although the retreat-capacity rule (every "
-    "joint at its limits in the best direction, the hand's whole future path known) says a retreat exists",
+    reason="known gap (docs/safety_results.md): fast hands and lunges at halted arms, and slow sweeps over "
+    "links near the base, breach d_safe where no certain breach can be proven from the run's state when "
+    "the motion became visible (a proof that is exact over the reachable joint box but finds none for "
+    "points moved by many joints, whose reach is wide)",
 )
 @pytest.mark.parametrize("rule", ["clairvoyant", "causal"])
 def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
@@ -80,14 +162,14 @@ def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
     assert not bad, bad
 
 
-@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.11), ("causal", 0.09)])
+@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.09), ("causal", 0.08)])
 def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, share):
     """The regression guard while the gap above is open. Measured with the yield term
-    (``w_yield``, docs/safety_results.md): 42 breaches and 30 collisions in 409 clairvoyantly
-    survivable scenarios (10.3 %; 67 and 49 with the braking-distance bound alone, 85 and 57
-    with the damper alone), 32 and 20 in 397 causally survivable ones (8.1 %; before: 56 and
-    38), the deepest penetration 1.9 cm (before: 2.2 cm); a change that breaches more often or
-    deeper fails here."""
+    (``w_yield``) and the proof from each run's own state (docs/safety_results.md): 30
+    breaches and 22 collisions in 390 clairvoyantly survivable runs (7.7 %), 26 and 20 in 386
+    causally survivable ones (6.7 %), the deepest penetration 1.5 cm. (With the earlier
+    rule, which took every arm at rest in its start pose: 42 and 30 in 409, 32 and 20 in 397.)
+    A change that breaches more often or deeper fails here."""
     survivable = [r for r in runs if getattr(r, safety.RULES[rule][0])]
     breached = [(r.robot, r.seed) for r in survivable if r.breach]
     assert len(breached) <= share * len(survivable), breached
