@@ -76,6 +76,7 @@ from typing import Callable
 
 import numpy as np
 import pinocchio as pin
+from scipy.stats import binomtest
 
 import vpf_qp
 from vpf_qp import bench, sweep
@@ -611,14 +612,28 @@ def evaluate(task: tuple) -> list[Run]:
     return runs
 
 
+def rate_interval(events: int, n: int) -> tuple[float, float]:
+    """Wilson 95 % confidence interval of a rate seen ``events`` times in ``n`` scenarios (nan
+    without scenarios): with none seen, the upper end is what ``n`` runs can rule out."""
+    if not n:
+        return math.nan, math.nan
+    interval = binomtest(events, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(interval.low), float(interval.high)
+
+
 def summarise(runs: list[Run]) -> dict:
-    """Counts of scenarios (not steps) with each event, arrival rate, median time to goal."""
+    """Counts of scenarios (not steps) with each event, the breach rate's 95 % interval,
+    arrival rate, median time to goal."""
     n = len(runs)
     times = [r.time_to_goal for r in runs if r.arrived]
+    breaches = sum(r.breach for r in runs)
+    low, high = rate_interval(breaches, n)
     return {
         "scenarios": n,
         "collisions": sum(r.collision for r in runs),
-        "breaches": sum(r.breach for r in runs),
+        "breaches": breaches,
+        "breach_rate_low": low,
+        "breach_rate_high": high,
         "below_d_safe": sum(r.min_distance < PlannerConfig().d_safe for r in runs),
         "ssm_violations": sum(r.ssm_violations > 0 for r in runs),
         "protective_stops": sum(r.protective_stops > 0 for r in runs),
@@ -633,15 +648,17 @@ def summarise(runs: list[Run]) -> dict:
 
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
-    ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
+    ("breach_rate_low", "breach rate, 95 % CI"), ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
     ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("time_to_goal_median", "t goal med. (s)"),
     ("min_distance", "min dist (m)"),
 ]
 
 
-def _cell(key: str, value, method: str) -> str:
+def _cell(key: str, value, method: str, summary: dict) -> str:
     if key == "ssm_violations" and not METHODS[method][2]:
         return "n/a"
+    if key == "breach_rate_low":
+        return "-" if math.isnan(value) else f"{100 * value:.1f}-{100 * summary['breach_rate_high']:.1f} %"
     if isinstance(value, float):
         return "-" if math.isnan(value) else (f"{value:.2f}" if key == "arrival_rate" else f"{value:.3f}" if "distance" in key else f"{value:.1f}")
     return str(value)
@@ -666,7 +683,7 @@ def tables(runs: list[Run], robots, methods) -> tuple[str, list[dict]]:
                 chosen = [r for r in runs if r.method == method and getattr(r, attribute) == subset and robot in (r.robot, "all")]
                 s = summarise(chosen)
                 rows.append({"rule": rule, "set": "survivable" if subset else "unsurvivable", "robot": robot, "method": method, **s})
-                out.append(f"| {robot} | {METHOD_LABELS[method]} | " + " | ".join(_cell(k, s[k], method) for k, _ in COLUMNS) + " |")
+                out.append(f"| {robot} | {METHOD_LABELS[method]} | " + " | ".join(_cell(k, s[k], method, s) for k, _ in COLUMNS) + " |")
         out.append("")
     return "\n".join(out), rows
 

@@ -68,3 +68,15 @@ def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
     path.write_text(path.read_text().replace(",True,", ",yes,", 1))
     with pytest.raises(SystemExit, match=r"runs.csv:2: .*expected True or False"):
         safety.read_runs(path)
+
+
+def test_the_breach_rate_interval_brackets_the_rate_and_shrinks_with_runs():
+    """Wilson intervals: none seen in 300 runs still allows up to 1.3 %; the interval holds the
+    observed rate and narrows as runs accumulate."""
+    low, high = safety.rate_interval(0, 300)
+    assert low == 0.0 and 0.012 < high < 0.013
+    for n in (100, 1000, 10000):
+        low, high = safety.rate_interval(n // 25, n)
+        assert low < 0.04 < high
+    assert safety.rate_interval(400, 10000)[1] - safety.rate_interval(400, 10000)[0] < safety.rate_interval(4, 100)[1] - safety.rate_interval(4, 100)[0]
+    assert all(map(math.isnan, safety.rate_interval(0, 0)))
