@@ -720,15 +720,21 @@ RUNS_FILE = "runs.csv"
 _RUN_TYPES = typing.get_type_hints(Run)
 
 
-def write_runs(path: Path, runs: list[Run], commit: str) -> None:
-    """Every run as a CSV row (``modes`` as JSON), with the commit that produced it."""
+#: What produced a run besides its scenario: the commit and the suite's planner override
+#: (``--retreat-derate``, empty for the config's own). Chunks merge only when these agree.
+PROVENANCE = ("commit", "retreat_derate")
+
+
+def write_runs(path: Path, runs: list[Run], commit: str, retreat_derate: float | None = None) -> None:
+    """Every run as a CSV row (``modes`` as JSON), with the commit and settings that produced it."""
     names = [f.name for f in dataclasses.fields(Run)]
+    provenance = {"commit": commit, "retreat_derate": "" if retreat_derate is None else repr(float(retreat_derate))}
     with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=[*names, "commit"])
+        writer = csv.DictWriter(f, fieldnames=[*names, *PROVENANCE])
         writer.writeheader()
         for run in runs:
             row = dataclasses.asdict(run)
-            writer.writerow({**row, "modes": json.dumps(row["modes"]), "commit": commit})
+            writer.writerow({**row, "modes": json.dumps(row["modes"]), **provenance})
 
 
 def _parse(name: str, text: str):
@@ -740,42 +746,47 @@ def _parse(name: str, text: str):
     return json.loads(text) if name == "modes" else kind(text)
 
 
-def read_runs(path: Path) -> tuple[list[Run], set[str]]:
-    """The runs of a :func:`write_runs` file and the commits they came from."""
+def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
+    """The runs of a :func:`write_runs` file and the (commit, retreat_derate) they came from."""
     names = [f.name for f in dataclasses.fields(Run)]
-    runs, commits = [], set()
+    runs, provenance = [], set()
     with open(path, newline="") as f:
         for i, row in enumerate(csv.DictReader(f), start=2):
-            missing = [n for n in (*names, "commit") if n not in row]
+            missing = [n for n in (*names, *PROVENANCE) if n not in row]
             if missing:
                 raise SystemExit(f"{path}:{i}: missing columns {missing}")
             try:
                 runs.append(Run(**{n: _parse(n, row[n]) for n in names}))
             except ValueError as error:
                 raise SystemExit(f"{path}:{i}: {error}") from None
-            commits.add(row["commit"])
-    return runs, commits
+            provenance.add(tuple(row[n] for n in PROVENANCE))
+    return runs, provenance
 
 
 def merge(directories: list[Path]) -> tuple[list[Run], list[str]]:
-    """The runs of several results directories, refused when two hold the same (robot, seed,
-    method) or when they come from different commits (their numbers would not be one planner's)."""
-    runs, commits, where = [], set(), {}
+    """The runs of several results directories and their commit, refused when two hold the same
+    (robot, seed, method) or when they come from different commits or ``--retreat-derate``
+    settings (their numbers would not be one planner's)."""
+    runs, provenance, where = [], set(), {}
     for directory in directories:
         path = directory / RUNS_FILE
         if not path.is_file():
             raise SystemExit(f"--merge: {path} does not exist (run benchmarks/safety.py --out {directory} first)")
-        chunk, chunk_commits = read_runs(path)
+        chunk, chunk_provenance = read_runs(path)
         for run in chunk:
             key = (run.robot, run.seed, run.method)
             if key in where:
                 raise SystemExit(f"--merge: {key} is in both {where[key]} and {directory}: chunks must not overlap")
             where[key] = directory
         runs += chunk
-        commits |= chunk_commits
+        provenance |= chunk_provenance
+    commits = sorted({commit for commit, _ in provenance})
     if len(commits) > 1:
-        raise SystemExit(f"--merge: the chunks come from different commits {sorted(commits)}")
-    return runs, sorted(commits)
+        raise SystemExit(f"--merge: the chunks come from different commits {commits}")
+    derates = sorted({derate or "the config's" for _, derate in provenance})
+    if len(derates) > 1:
+        raise SystemExit(f"--merge: the chunks were run with different --retreat-derate {derates}")
+    return runs, commits
 
 
 # --------------------------------------------------------------------------------------------
@@ -900,7 +911,7 @@ def main(argv: list[str] | None = None) -> None:
             f"it can be run in seed chunks (--seed, --out) on several machines and joined with --merge."
         )
         args.out.mkdir(parents=True, exist_ok=True)
-        write_runs(args.out / RUNS_FILE, runs, bench.environment()["commit"])
+        write_runs(args.out / RUNS_FILE, runs, bench.environment()["commit"], args.retreat_derate)
     print(report(runs, robots, methods, command, args.out))
     if args.figure:
         protective_stop_figure(FIGURE)

@@ -26,15 +26,15 @@ def _fields(runs) -> list[dict]:
     return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()} for row in rows]
 
 
-def _chunk(path: Path, runs, commit="abc1234") -> Path:
+def _chunk(path: Path, runs, commit="abc1234", retreat_derate=None) -> Path:
     path.mkdir()
-    safety.write_runs(path / safety.RUNS_FILE, runs, commit)
+    safety.write_runs(path / safety.RUNS_FILE, runs, commit, retreat_derate)
     return path
 
 
 def test_runs_survive_the_file_exactly(tmp_path, runs):
     back, commits = safety.read_runs(_chunk(tmp_path / "all", runs) / safety.RUNS_FILE)
-    assert commits == {"abc1234"}
+    assert commits == {("abc1234", "")}
     assert _fields(back) == _fields(runs)  # every field, the modes dict and nan times to goal included
     assert any(math.isnan(r.time_to_goal) for r in back)
 
@@ -59,6 +59,16 @@ def test_chunks_of_different_commits_are_refused(tmp_path, runs):
     b = _chunk(tmp_path / "b", runs[2:], "def5678")
     with pytest.raises(SystemExit, match="different commits"):
         safety.merge([a, b])
+
+
+def test_chunks_of_different_planner_settings_are_refused(tmp_path, runs):
+    a = _chunk(tmp_path / "a", runs[:2])
+    b = _chunk(tmp_path / "b", runs[2:], retreat_derate=0.0)
+    with pytest.raises(SystemExit, match="different --retreat-derate"):
+        safety.merge([a, b])
+    c = _chunk(tmp_path / "c", runs[2:], retreat_derate=0.0)
+    d = _chunk(tmp_path / "d", runs[:2], retreat_derate=0.0)
+    assert len(safety.merge([c, d])[0]) == len(runs)
 
 
 def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
