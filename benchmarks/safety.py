@@ -372,10 +372,12 @@ def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) ->
     return np.linalg.norm(rel - s[..., None] * ab[None], axis=-1)
 
 
-def seen_at(case: Case) -> float:
-    """The earliest time (s) a controller fed by the case's stream can know that the person
-    moves: the delivery of the first frame captured after the onset (inf if none is)."""
-    return min((f.delivery for f in case.stream().frames(0.0, case.duration) if f.capture > case.onset), default=math.inf)
+def seen_at(case: Case, frames: list | None = None) -> float:
+    """The earliest time (s) a controller fed by the case's stream (or by ``frames``, already
+    drawn) can know that the person moves: the delivery of the first frame captured after the
+    onset (inf if none is)."""
+    frames = case.stream().frames(0.0, case.duration) if frames is None else frames
+    return min((f.delivery for f in frames if f.capture > case.onset), default=math.inf)
 
 
 #: How far past the reaction (s) the survivability proof looks: a later certain breach would
@@ -524,13 +526,13 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
     k, ends0, moved_at_onset = 0, None, 0.0
-    react = {"survivable": case.onset, "causal_survivable": seen_at(case)} if judge != "none" else {}
+    react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames)} if judge != "none" else {}
     states = {}
     for k in range(n):
         t = k * dt
         for rule, at in react.items():  # the state the loop is in when it could first react
             if rule not in states and t >= at:
-                states[rule] = (k, q.copy(), dq_prev.copy())
+                states[rule] = (q.copy(), dq_prev.copy(), k)
         while i_frame < len(frames) and frames[i_frame].delivery <= t:
             planner.tracker.update(frames[i_frame].capture, frames[i_frame].joints)
             i_frame += 1
@@ -576,7 +578,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         dq_prev = dq
     d_safe = config.d_safe
     prove = judge == "all" or min_d < d_safe
-    verdicts = {rule: certain_breach(robot, case, *states[rule][1:], states[rule][0], k, d_safe) is None
+    verdicts = {rule: certain_breach(robot, case, *states[rule], k, d_safe) is None
                 if prove and rule in states else True for rule in react}
     return Run(
         robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=verdicts.get("survivable", True),
@@ -763,8 +765,9 @@ def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
     return runs, provenance
 
 
-def merge(directories: list[Path]) -> tuple[list[Run], list[str]]:
-    """The runs of several results directories and their commit, refused when two hold the same
+def merge(directories: list[Path]) -> tuple[list[Run], str, float | None]:
+    """The runs of several results directories, their commit and ``--retreat-derate`` (None:
+    the config's), refused when two hold the same
     (robot, seed, method) or when they come from different commits or ``--retreat-derate``
     settings (their numbers would not be one planner's)."""
     runs, provenance, where = [], set(), {}
@@ -786,7 +789,8 @@ def merge(directories: list[Path]) -> tuple[list[Run], list[str]]:
     derates = sorted({derate or "the config's" for _, derate in provenance})
     if len(derates) > 1:
         raise SystemExit(f"--merge: the chunks were run with different --retreat-derate {derates}")
-    return runs, commits
+    derate = next(iter(provenance))[1]
+    return runs, commits[0], float(derate) if derate else None
 
 
 # --------------------------------------------------------------------------------------------
@@ -840,8 +844,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 # Command line
 
 
-def report(runs: list[Run], robots, methods, command: str, out: Path) -> str:
-    """Write ``safety.md``, ``safety.csv`` and ``runs.csv`` of ``runs`` to ``out``; return the report."""
+def report(runs: list[Run], robots, methods, command: str, out: Path, commit: str, retreat_derate: float | None) -> str:
+    """Write ``safety.md``, ``safety.csv`` and ``runs.csv`` of ``runs`` (made at ``commit`` with
+    ``retreat_derate``) to ``out``; return the report."""
     env = bench.environment()
     table, rows = tables(runs, robots, methods)
     header = [
@@ -858,6 +863,7 @@ def report(runs: list[Run], robots, methods, command: str, out: Path) -> str:
     text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
             + failures(runs))
     out.mkdir(parents=True, exist_ok=True)
+    write_runs(out / RUNS_FILE, runs, commit, retreat_derate)
     (out / "safety.md").write_text(text)
     with open(out / "safety.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=[*rows[0], *env])
@@ -887,13 +893,14 @@ def main(argv: list[str] | None = None) -> None:
     if unknown:
         parser.error(f"unknown methods {unknown}; expected some of {list(METHODS)}")
     if args.merge:
-        runs, commits = merge(args.merge)
+        runs, commit, retreat_derate = merge(args.merge)
         robots = [r for r in ROBOTS if any(run.robot == r for run in runs)]
         methods = tuple(m for m in METHODS if any(run.method == m for run in runs))
         seeds = {robot: len({run.seed for run in runs if run.robot == robot}) for robot in robots}
         command = (f"`python benchmarks/safety.py --merge {' '.join(str(d) for d in args.merge)}`: {len(args.merge)} chunks "
-                   f"of commit {', '.join(commits)}, scenarios per robot {seeds}.")
+                   f"of commit {commit}, scenarios per robot {seeds}.")
     else:
+        commit, retreat_derate = bench.environment()["commit"], args.retreat_derate
         tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
         start = time.perf_counter()
         results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
@@ -910,9 +917,7 @@ def main(argv: list[str] | None = None) -> None:
             f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here; "
             f"it can be run in seed chunks (--seed, --out) on several machines and joined with --merge."
         )
-        args.out.mkdir(parents=True, exist_ok=True)
-        write_runs(args.out / RUNS_FILE, runs, bench.environment()["commit"], args.retreat_derate)
-    print(report(runs, robots, methods, command, args.out))
+    print(report(runs, robots, methods, command, args.out, commit, retreat_derate))
     if args.figure:
         protective_stop_figure(FIGURE)
         print(f"wrote {FIGURE}")

@@ -33,16 +33,16 @@ def _chunk(path: Path, runs, commit="abc1234", retreat_derate=None) -> Path:
 
 
 def test_runs_survive_the_file_exactly(tmp_path, runs):
-    back, commits = safety.read_runs(_chunk(tmp_path / "all", runs) / safety.RUNS_FILE)
-    assert commits == {("abc1234", "")}
+    back, provenance = safety.read_runs(_chunk(tmp_path / "all", runs) / safety.RUNS_FILE)
+    assert provenance == {("abc1234", "")}
     assert _fields(back) == _fields(runs)  # every field, the modes dict and nan times to goal included
     assert any(math.isnan(r.time_to_goal) for r in back)
 
 
 def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
     chunks = [_chunk(tmp_path / "a", [r for r in runs if r.seed == 0]), _chunk(tmp_path / "b", [r for r in runs if r.seed == 1])]
-    merged, commits = safety.merge(chunks)
-    assert commits == ["abc1234"]
+    merged, commit, retreat_derate = safety.merge(chunks)
+    assert (commit, retreat_derate) == ("abc1234", None)
     assert _fields(merged) == _fields(runs)
     assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
 
@@ -68,7 +68,8 @@ def test_chunks_of_different_planner_settings_are_refused(tmp_path, runs):
         safety.merge([a, b])
     c = _chunk(tmp_path / "c", runs[2:], retreat_derate=0.0)
     d = _chunk(tmp_path / "d", runs[:2], retreat_derate=0.0)
-    assert len(safety.merge([c, d])[0]) == len(runs)
+    merged, _, retreat_derate = safety.merge([c, d])
+    assert len(merged) == len(runs) and retreat_derate == 0.0
 
 
 def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
