@@ -44,6 +44,12 @@ charged, so the rule holds for any causal controller). A proof only names certai
 a run called lost always went below d_safe (the tests check it on runs that did not breach);
 runs that never went below d_safe are survivable without a proof (``run_case(judge=...)``).
 
+No proof is not survival. Under the causal rule a run is shown survivable when it kept d_safe
+itself or when :func:`find_escape` finds an escape from its state: a command sequence within
+every joint limit (each joint speeding towards a target velocity, then braking to rest) that
+keeps the true distance at least d_safe, every tick checked with exact capsule distances. The
+rest are *undecided* and reported apart: neither a certain breach nor an escape was found.
+
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--executor dask|serial] [--scheduler tcp://host:8786] [--workers 2]
                                 [--methods qp_ssm,qp,pinv,vpf] [--figure]
@@ -456,6 +462,110 @@ def certain_breach(robot, case: Case, q: np.ndarray, dq: np.ndarray, tick: int, 
     return None
 
 
+#: Candidate command sequences per round of the escape search, and its rounds.
+ESCAPE_SAMPLES = 256
+ESCAPE_ROUNDS = 8
+
+
+@dataclass(frozen=True)
+class Escape:
+    """A witness that a run was survivable: ``commands`` (L, nv) rad/s, each held ``dt`` from the
+    state at ``tick`` on, within every joint limit, keeping the true distance at least d_safe
+    at every tick through the last one, ``margin`` (m) the least distance less d_safe."""
+
+    tick: int
+    commands: np.ndarray
+    margin: float
+
+
+def escape_commands(dq0: np.ndarray, target: np.ndarray, switch: np.ndarray, steps: int, ddq_max: np.ndarray,
+                    dt: float = DT) -> np.ndarray:
+    """(N, steps, nv) commands (rad/s) of the escape family: from the last command ``dq0``
+    (nv,), each joint changes its command by at most ``ddq_max dt`` a tick towards its
+    ``target`` (N, nv) rad/s until tick ``switch`` (N, nv), then towards 0 (the arm brakes and
+    stays). Admissible by construction for targets within ``dq_max``."""
+    step = ddq_max * dt
+    u = np.broadcast_to(np.asarray(dq0, dtype=float), target.shape).copy()
+    out = np.empty((target.shape[0], steps, target.shape[1]))
+    for i in range(steps):
+        u = np.clip(np.where(i < switch, target, 0.0), u - step, u + step)
+        out[:, i] = u
+    return out
+
+
+def _escape_scores(robot, reach: ArmReach, case: Case, q: np.ndarray, commands: np.ndarray, tick: int, d_safe: float,
+                   dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
+    """For each command sequence (N, L, nv): the ticks (N,) it keeps the true distance >=
+    d_safe and the joints within their position limits, from the state itself (tick 0) on, and
+    its least distance less d_safe (N,) m over the ticks evaluated (-inf past a position limit).
+    A sequence escapes when it lasts all L + 1 ticks. Capsule end points by
+    :meth:`ArmReach.moved` (exact), true capsule distances; a sequence is dropped at its first
+    failing tick."""
+    n, steps, nv = commands.shape
+    k = robot.num_capsules
+    radii = reach.radii[0::2]
+    offsets = np.zeros((n, nv))
+    lasted, margin = np.zeros(n, dtype=int), np.full(n, np.inf)
+    alive = np.arange(n)
+    for i in range(steps + 1):
+        if i:
+            offsets[alive] += commands[alive, i - 1] * dt
+        q_i = q + offsets[alive]
+        within = ((q_i >= robot.q_lower) & (q_i <= robot.q_upper)).all(axis=1)
+        ends = reach.moved(np.tile(np.arange(2 * k), alive.size), np.repeat(offsets[alive], 2 * k, axis=0)).reshape(-1, 2, 3)
+        d = capsule_distances(np.ascontiguousarray(ends[:, 0]), np.ascontiguousarray(ends[:, 1]), np.tile(radii, alive.size),
+                              _arm_set(case.joints((tick + i) * dt)), check=False).distance
+        gap = d.min(axis=1).reshape(alive.size, k).min(axis=1) - d_safe
+        margin[alive] = np.minimum(margin[alive], np.where(within, gap, -np.inf))
+        survive = within & (gap >= 0.0)
+        lasted[alive[survive]] += 1
+        alive = alive[survive]
+        if not alive.size:
+            break
+    return lasted, margin
+
+
+def find_escape(robot, case: Case, q: np.ndarray, dq: np.ndarray, tick: int, last_tick: int, d_safe: float,
+                dt: float = DT, samples: int = ESCAPE_SAMPLES, rounds: int = ESCAPE_ROUNDS) -> Escape | None:
+    """An :class:`Escape` from the state ``q`` (rad), last command ``dq`` (rad/s) at ``tick``
+    against the case's true motion, or None when the search finds none.
+
+    The horizon runs to ``last_tick``, or to the end of the person's motion plus the ticks the
+    arm needs to brake to rest, if earlier: every sequence of the family ends at rest, and a
+    still arm beside a still person keeps its distance. The family (:func:`escape_commands`):
+    each joint speeds towards a target velocity until a switch tick, then brakes. A
+    cross-entropy search over (target, switch): a first round of random targets (mostly a
+    joint's full speed either way, or still), then rounds drawn around the best eighth.
+    Seeded from the case: the same state gives the same answer. What it returns is checked
+    (every tick evaluated); that it returns None proves nothing."""
+    rng = np.random.default_rng([case.seed, tick, 1013])
+    reach = ArmReach.at(robot, q, points_per_capsule=2)  # the capsules' end points
+    nv = robot.nv
+    ddq, dq_max = PlannerConfig().ddq_limits(nv), robot.dq_max
+    dq = np.asarray(dq, dtype=float)
+    brake_ticks = int(math.ceil(float(np.max(np.maximum(dq_max, np.abs(dq)) / (ddq * dt))))) + 1
+    steps = min(last_tick - tick, max(int(math.ceil(case.human_end / dt)) - tick, 0) + brake_ticks)
+    if steps < 0:
+        return None
+    latest = max(steps - brake_ticks, 1)
+    full = rng.choice((-1.0, 0.0, 1.0), (samples, nv), p=(0.4, 0.2, 0.4)) * dq_max
+    target = np.where(rng.random((samples, nv)) < 0.3, rng.uniform(-1.0, 1.0, (samples, nv)) * dq_max, full)
+    switch = rng.integers(0, latest + 1, (samples, nv))
+    for _ in range(rounds):
+        commands = escape_commands(dq, target, switch, steps, ddq, dt)
+        lasted, margin = _escape_scores(robot, reach, case, q, commands, tick, d_safe, dt)
+        escaped = np.flatnonzero(lasted == steps + 1)
+        if escaped.size:
+            best = int(escaped[np.argmax(margin[escaped])])
+            return Escape(tick, commands[best], float(margin[best]))
+        # Longest survival first, then the shallowest breach (a margin < 0 maps into [-1, 0)).
+        depth = np.maximum(margin, -1e6)
+        elite = np.argsort(lasted + depth / (1.0 - depth))[-max(samples // 8, 2):]
+        target = np.clip(rng.normal(target[elite].mean(0), target[elite].std(0) + 0.05 * dq_max, (samples, nv)), -dq_max, dq_max)
+        switch = np.clip(np.rint(rng.normal(switch[elite].mean(0), switch[elite].std(0) + 1.0, (samples, nv))), 0, latest).astype(int)
+    return None
+
+
 @dataclass
 class Run:
     """What one method did on one scenario (true-arm measures)."""
@@ -484,6 +594,9 @@ class Run:
     #: No certain breach from the run's state when the first frame showing the motion arrives
     #: (the causal rule).
     causal_survivable: bool = True
+    #: An escape from that state is shown: the run kept d_safe, or :func:`find_escape` found one.
+    #: Causally survivable runs without one are undecided.
+    causal_escape: bool = True
 
 
 @dataclass
@@ -513,7 +626,10 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     time series. ``judge``: whether the run's survivability under both rules is proven from its
     own state at the onset and at :func:`seen_at` (:func:`certain_breach`): ``"breached"`` (the
     default) for the runs that went below d_safe only -- a run that did not cannot have had a
-    certain breach, so the others are survivable without the proof -- ``"all"``, or ``"none"``."""
+    certain breach, so the others are survivable without the proof -- ``"all"``, or ``"none"``
+    (every run counts as survivable, with an escape). A causally survivable run that went below
+    d_safe also gets an escape search from its state at :func:`seen_at` (:func:`find_escape`):
+    ``causal_escape`` says whether survival was shown, not just a loss not proven."""
     start = time.perf_counter()
     planner.reset()
     planner.tracker.reset()
@@ -580,6 +696,10 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     prove = judge == "all" or min_d < d_safe
     verdicts = {rule: certain_breach(robot, case, *states[rule], k, d_safe) is None
                 if prove and rule in states else True for rule in react}
+    # A run that kept d_safe is its own escape; one that did not needs a witness.
+    escape = judge == "none" or min_d >= d_safe or (
+        verdicts["causal_survivable"] and "causal_survivable" in states
+        and find_escape(robot, case, *states["causal_survivable"], n - 1, d_safe, dt) is not None)
     return Run(
         robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=verdicts.get("survivable", True),
         min_distance=min_d, collision=min_d < 0.0, breach=min_d < config.d_safe - BREACH_TOLERANCE,
@@ -587,6 +707,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         time_to_goal=arrival, finite=finite, accel_excess=max(accel_excess, 0.0), steps=k + 1,
         seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
+        causal_escape=bool(escape),
     )
 
 
@@ -666,34 +787,48 @@ def _cell(key: str, value, method: str, summary: dict) -> str:
     return str(value)
 
 
-#: The two survivability rules: the attribute of :class:`Run` and the tables' label.
-RULES = {"causal": ("causal_survivable", "causal rule (reaction from the first frame that shows the motion)"),
-         "clairvoyant": ("survivable", "clairvoyant rule (reaction at the onset itself)")}
+#: The tables' sets of runs, (rule, set) -> (heading, membership). The causal rule's sets
+#: split its survivable runs (no certain breach proven) into those with an escape shown and the
+#: undecided rest.
+SETS: dict[tuple[str, str], tuple[str, Callable[[Run], bool]]] = {
+    ("causal", "escape"): ("Survivable scenarios, escape shown, causal rule (reaction from the first frame that shows "
+                           "the motion)", lambda r: r.causal_escape),
+    ("causal", "undecided"): ("Undecided scenarios, causal rule (no certain breach proven, no escape found; reported "
+                              "apart)", lambda r: r.causal_survivable and not r.causal_escape),
+    ("causal", "unsurvivable"): ("Unsurvivable scenarios, causal rule (breach certain, reported apart)",
+                                 lambda r: not r.causal_survivable),
+    ("clairvoyant", "survivable"): ("Survivable scenarios, clairvoyant rule (reaction at the onset itself; no certain "
+                                    "breach proven)", lambda r: r.survivable),
+    ("clairvoyant", "unsurvivable"): ("Unsurvivable scenarios, clairvoyant rule (breach certain, reported apart)",
+                                      lambda r: not r.survivable),
+}
 
 
 def tables(runs: list[Run], robots, methods) -> tuple[str, list[dict]]:
-    """Markdown tables (survivable, unsurvivable; under each rule) and the CSV rows."""
+    """Markdown tables (one per set of :data:`SETS`) and the CSV rows."""
     out, rows = [], []
-    sections = [(rule, subset) for rule in RULES for subset in (True, False)]
-    for rule, subset in sections:
-        attribute, rule_label = RULES[rule]
-        label = "Survivable scenarios" if subset else "Unsurvivable scenarios (breach certain, reported apart)"
-        out += [f"### {label}, {rule_label}", "", "| robot | method | " + " | ".join(c for _, c in COLUMNS) + " |",
+    for (rule, name), (heading, member) in SETS.items():
+        out += [f"### {heading}", "", "| robot | method | " + " | ".join(c for _, c in COLUMNS) + " |",
                 "|---|---|" + "---|" * len(COLUMNS)]
         for robot in [*robots, "all"]:
             for method in methods:
-                chosen = [r for r in runs if r.method == method and getattr(r, attribute) == subset and robot in (r.robot, "all")]
+                chosen = [r for r in runs if r.method == method and member(r) and robot in (r.robot, "all")]
                 s = summarise(chosen)
-                rows.append({"rule": rule, "set": "survivable" if subset else "unsurvivable", "robot": robot, "method": method, **s})
+                rows.append({"rule": rule, "set": name, "robot": robot, "method": method, **s})
                 out.append(f"| {robot} | {METHOD_LABELS[method]} | " + " | ".join(_cell(k, s[k], method, s) for k, _ in COLUMNS) + " |")
         out.append("")
     return "\n".join(out), rows
 
 
+def verdict(run: Run) -> str:
+    """The causal rule's word on a run: its set of :data:`SETS` ("escape", "undecided", "unsurvivable")."""
+    return next(name for (rule, name), (_, member) in SETS.items() if rule == "causal" and member(run))
+
+
 def failures(runs: list[Run]) -> str:
     """The (clairvoyantly) survivable QP+SSM runs that collided or breached, with seeds and
-    whether the causal rule calls them survivable, then the survivable runs that did not arrive,
-    counted by kind (listing them would be most of a large run)."""
+    the causal rule's :func:`verdict`, then the survivable runs that did not arrive, counted by
+    kind (listing them would be most of a large run)."""
     lines, stalled = [], {}
     for r in sorted(runs, key=lambda r: (r.robot, r.seed)):
         if r.method != "qp_ssm" or not r.survivable:
@@ -704,9 +839,9 @@ def failures(runs: list[Run]) -> str:
             continue
         what = "collision" if r.collision else "breach"
         modes = ", ".join(f"{m} {c}" for m, c in sorted(r.modes.items(), key=lambda x: -x[1]))
-        causal = "yes" if r.causal_survivable else "no"
+        causal = verdict(r)
         lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {what} | {r.min_distance:.3f} | {modes} |")
-    table = ["| robot | seed | kind | peak hand m/s | dropout | causally survivable | outcome | min dist (m) | steps per mode |",
+    table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | outcome | min dist (m) | steps per mode |",
              "|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
     kinds = [f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} |" for kind, rs in sorted(stalled.items())]
     table += ["", "Survivable runs with no collision or breach that did not arrive, by kind:", "",
@@ -856,9 +991,11 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Survivable: no certain breach of d_safe provable from the run's own joint state (benchmarks/safety.py, "
+        "moved. Unsurvivable: a certain breach of d_safe proven from the run's own joint state (benchmarks/safety.py, "
         "certain_breach) at the delivery of the first frame that shows the motion (causal) or at the onset itself "
-        "(clairvoyant); the sets are per run, so they differ between methods.", "",
+        "(clairvoyant). Escape shown: under the causal rule, the run kept d_safe or an admissible joint command "
+        "sequence from that state keeps it against the true motion (find_escape); undecided: neither a proof nor an "
+        "escape. The sets are per run, so they differ between methods.", "",
     ]
     text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
             + failures(runs))

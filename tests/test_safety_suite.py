@@ -16,6 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import safety  # noqa: E402
 
 from vpf_qp.config import PlannerConfig  # noqa: E402
+from vpf_qp.distance import capsule_distances  # noqa: E402
 from vpf_qp.robots import load_robot  # noqa: E402
 
 SCENARIOS = [("mico2", seed) for seed in range(440)] + [
@@ -117,6 +118,53 @@ def test_the_box_proof_never_names_a_point_with_an_escape():
     assert proofs >= 5, "the random boxes never gave a proof: the test exercises nothing"
 
 
+def _replayed_distance(robot, case, q, dq0, escape) -> float:
+    """The least true distance (m) along ``escape`` from (q, dq0), replayed through the robot's
+    own kinematics (not the product of exponentials the search uses); asserts every joint limit."""
+    ddq, dt = PlannerConfig().ddq_limits(robot.nv), safety.DT
+    worst, previous = np.inf, dq0
+    for i in range(len(escape.commands) + 1):
+        robot.update(q, check=False)
+        A, B, R = robot.capsule_segments()
+        joints = case.joints((escape.tick + i) * dt)
+        worst = min(worst, float(capsule_distances(A, B, R, safety._arm_set(joints), check=False).distance.min()))
+        if i == len(escape.commands):
+            return worst
+        command = escape.commands[i]
+        assert np.all(np.abs(command - previous) <= ddq * dt + 1e-12)
+        assert np.all(np.abs(command) <= robot.dq_max + 1e-12)
+        q, previous = robot.integrate(q, command, dt), command
+        assert np.all(q >= robot.q_lower) and np.all(q <= robot.q_upper)
+    return worst
+
+
+@pytest.mark.parametrize("robot_name, seeds", [("mico2", 18), ("panda", 12)])
+def test_an_escape_keeps_d_safe_and_the_limits_and_never_meets_a_proof(robot_name, seeds):
+    """From the start pose at rest, at the first frame that shows the motion: every escape the
+    search returns keeps every joint limit and d_safe when replayed through the kinematics (its
+    margin is what the replay measures), and no state has both an escape and a certain breach
+    (either would refute the other). Some escapes must be needed: holding still breaches."""
+    robot = load_robot(robot_name)
+    d_safe, dt = PlannerConfig().d_safe, safety.DT
+    escapes = needed = proofs = 0
+    for seed in range(seeds):
+        case = safety.draw_case(robot, seed, short=True)
+        tick, last = int(np.ceil(safety.seen_at(case) / dt)), int(np.floor(case.duration / dt + 1e-9))
+        q0, dq0 = case.q_start, np.zeros(robot.nv)
+        escape = safety.find_escape(robot, case, q0, dq0, tick, last, d_safe)
+        proof = safety.certain_breach(robot, case, q0, dq0, tick, last, d_safe)
+        assert escape is None or proof is None, (seed, proof)
+        proofs += proof is not None
+        if escape is None:
+            continue
+        escapes += 1
+        assert _replayed_distance(robot, case, q0, dq0, escape) == pytest.approx(d_safe + escape.margin, abs=1e-9)
+        assert escape.margin >= 0.0
+        still = safety.Escape(tick, np.zeros((last - tick, robot.nv)), 0.0)
+        needed += _replayed_distance(robot, case, q0, dq0, still) < d_safe
+    assert needed >= 2 and proofs >= 2, (escapes, needed, proofs)
+
+
 @pytest.mark.parametrize("robot_name", ["mico2", "panda"])
 def test_every_run_called_lost_went_below_d_safe(robot_name):
     """The proof judged on every run, not only the breached ones: a certain breach that the run
@@ -150,30 +198,36 @@ def test_the_proof_starts_from_the_runs_own_state():
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (docs/safety_results.md): fast hands and lunges at halted arms, and slow sweeps over "
-    "links near the base, breach d_safe where no certain breach can be proven from the run's state when "
-    "the motion became visible (a proof that is exact over the reachable joint box but finds none for "
-    "points moved by many joints, whose reach is wide)",
+    reason="known gap (docs/safety_results.md): fast hands at arms that SSM has halted breach d_safe by a "
+    "few millimetres where an admissible escape existed from the state the arm was in when the motion "
+    "became visible (an escape that knows where the hand will go)",
 )
-@pytest.mark.parametrize("rule", ["clairvoyant", "causal"])
-def test_no_collision_or_breach_on_survivable_scenarios(runs, rule):
-    attribute = safety.RULES[rule][0]
-    bad = [(r.robot, r.seed, r.kind, round(r.min_distance, 3)) for r in runs if getattr(r, attribute) and r.breach]
+def test_no_collision_or_breach_where_an_escape_is_shown(runs):
+    member = safety.SETS["causal", "escape"][1]
+    bad = [(r.robot, r.seed, r.kind, round(r.min_distance, 3)) for r in runs if member(r) and r.breach]
     assert not bad, bad
 
 
-@pytest.mark.parametrize("rule, share", [("clairvoyant", 0.09), ("causal", 0.08)])
-def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, share):
-    """The regression guard while the gap above is open. Measured with the yield term
-    (``w_yield``) and the proof from each run's own state (docs/safety_results.md): 30
-    breaches and 22 collisions in 390 clairvoyantly survivable runs (7.7 %), 26 and 20 in 386
-    causally survivable ones (6.7 %), the deepest penetration 1.5 cm. (With the earlier
-    rule, which took every arm at rest in its start pose: 42 and 30 in 409, 32 and 20 in 397.)
-    A change that breaches more often or deeper fails here."""
-    survivable = [r for r in runs if getattr(r, safety.RULES[rule][0])]
-    breached = [(r.robot, r.seed) for r in survivable if r.breach]
-    assert len(breached) <= share * len(survivable), breached
-    assert min(r.min_distance for r in survivable) > -0.02, [(r.robot, r.seed) for r in survivable if r.collision]
+@pytest.mark.parametrize("rule, name, share, deepest", [
+    ("causal", "escape", 0.025, -0.01), ("clairvoyant", "survivable", 0.09, -0.02),
+])
+def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, name, share, deepest):
+    """The regression guard while the gap above is open (docs/safety_results.md). Measured: 6
+    breaches and 1 collision (1.4 mm deep) in the 363 runs with an escape shown (1.7 %); 23 runs
+    undecided, 20 of them breached; 30 breaches and 22 collisions in the 390 clairvoyantly
+    survivable runs (7.7 %), the deepest penetration 1.5 cm. A change that breaches more often
+    or deeper fails here."""
+    member = safety.SETS[rule, name][1]
+    chosen = [r for r in runs if member(r)]
+    breached = [(r.robot, r.seed) for r in chosen if r.breach]
+    assert len(breached) <= share * len(chosen), breached
+    assert min(r.min_distance for r in chosen) > deepest, [(r.robot, r.seed) for r in chosen if r.collision]
+
+
+def test_most_runs_are_decided(runs):
+    """The proof and the escape search between them settle all but a few of the runs."""
+    undecided = [r for r in runs if safety.verdict(r) == "undecided"]
+    assert len(undecided) <= 0.08 * len(runs), len(undecided)
 
 
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
