@@ -91,7 +91,7 @@ from vpf_qp.distance import capsule_distances
 from vpf_qp.geometry import HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
-from vpf_qp.sim import SPEED_TOLERANCE
+from vpf_qp.sim import SPEED_TOLERANCE, simulate
 from vpf_qp.ssm import SsmConfig
 from vpf_qp.suites import random_human_arm
 from vpf_qp.tracking import SkeletonStream, SkeletonTracker
@@ -210,11 +210,27 @@ def _segment_time(a: np.ndarray, b: np.ndarray, peak: float) -> float:
     return max(1.875 * float(np.linalg.norm(b - a)) / peak, 0.05)
 
 
+#: The longest reach without a person the suite waits for (s).
+FREE_REACH_MAX = 60.0
+
+
+def free_reach_time(robot, scenario) -> float:
+    """Time (s) the default QP planner takes from ``scenario``'s start to its goal with no one
+    about, at the suite's ``DT`` (:data:`FREE_REACH_MAX` when it does not get there): the
+    reference the runs' time allowance is built on. The path's nominal time 2 L / v_top
+    misjudges it either way: on a short path the slow-fast-slow profile's convergence at the
+    goal takes most of the time."""
+    alone = dataclasses.replace(scenario, obstacles=(), duration=FREE_REACH_MAX, dt=DT)
+    trajectory = simulate(robot, vpf_qp.Planner(robot, scenario.config()), alone)
+    return float(trajectory.t[-1]) if trajectory.stop_reason == "goal" else FREE_REACH_MAX
+
+
 def draw_case(robot, seed: int, *, short: bool = False) -> Case:
     """The scenario of ``seed`` for ``robot`` (see the module doc). The person starts moving
     within ``ONSET_MAX``; ``short``: the run ends 1 s after the approach (the end of the hold,
     before a withdrawal away from the arm; the end of the motion for the other kinds), for the
-    test suite; otherwise it leaves the path's nominal time plus 4 s after the whole motion. The
+    test suite; otherwise it leaves the time the reach takes without a person
+    (:func:`free_reach_time`) plus 4 s after the whole motion. The
     draw is the same either way: only the duration differs."""
     base = random_human_arm(robot, seed)  # its start/goal draw; the person is drawn here
     rng = np.random.default_rng([seed, 7919])
@@ -223,7 +239,7 @@ def draw_case(robot, seed: int, *, short: bool = False) -> Case:
     path = PathFrame.between(robot.ee_position(q0), robot.ee_position(q1))
     robot.update(q0)
     A, B, R = robot.capsule_segments()
-    path_time = 2.0 * path.length / config.v_top  # the slow-fast-slow profile's nominal time
+    reach_time = None if short else free_reach_time(robot, base)
     for _ in range(100):
         kind = str(rng.choice(KINDS, p=KIND_WEIGHTS))
         side = float(rng.choice((-1.0, 1.0)))
@@ -265,7 +281,7 @@ def draw_case(robot, seed: int, *, short: bool = False) -> Case:
             trajectories[name] = Follower(hand, start + path.vector_to_world(offset), FOLLOW[name])
         case = Case(
             robot=robot.name, seed=seed, kind=kind, q_start=q0, q_goal=q1,
-            duration=round(approach_end + 1.0 if short else hand.end + path_time + 4.0, 2),
+            duration=round(approach_end + 1.0 if short else hand.end + reach_time + 4.0, 2),
             trajectories=trajectories, human_end=hand.end, onset=t0, peak_speed=hand.peak_speed(),
             noise=rng.uniform(0.01, 0.02), dropout=rng.uniform(0.0, 0.2), mean_burst=rng.uniform(1.0, 4.0),
         )

@@ -18,6 +18,7 @@ import safety  # noqa: E402
 from vpf_qp.config import PlannerConfig  # noqa: E402
 from vpf_qp.distance import capsule_distances  # noqa: E402
 from vpf_qp.robots import load_robot  # noqa: E402
+from vpf_qp.suites import random_human_arm  # noqa: E402
 
 SCENARIOS = [("mico2", seed) for seed in range(440)] + [
     (robot, seed) for robot in ("jaco2", "panda", "ur5") for seed in range(20)
@@ -247,3 +248,20 @@ def test_a_dropped_stream_stops_the_arm_and_it_resumes(tmp_path):
     assert speed[(t > gap[1] - 0.05) & (t < gap[1])].max() == 0.0, "not at rest before the stream came back"
     assert not stop[t > gap[1] + 0.2].any(), "never resumed after fresh frames came back"
     assert min(record.distance) > PlannerConfig().d_safe
+
+
+def test_a_run_allows_the_time_the_reach_takes_without_a_person():
+    """The time allowance is the reach alone plus the person's motion plus 4 s. The path's
+    nominal 2 L / v_top, which the allowance used to be, misjudges the reach: mico2 7's 0.16 m
+    path takes 1.4 times its nominal time (the convergence at the goal), seed 3's 0.35 m path less."""
+    robot = load_robot("mico2")
+    v_top = PlannerConfig().v_top
+    ratios = []
+    for seed in (3, 7):
+        base = random_human_arm(robot, seed)
+        alone = safety.free_reach_time(robot, base)
+        assert 0.0 < alone < safety.FREE_REACH_MAX
+        case = safety.draw_case(robot, seed)
+        assert case.duration == round(case.human_end + alone + 4.0, 2)
+        ratios.append(alone / (2.0 * base.path.length / v_top))
+    assert ratios[0] < 1.0 < 1.3 < ratios[1], ratios
