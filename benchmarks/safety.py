@@ -997,8 +997,10 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 def report(runs: list[Run], robots, methods, command: str, out: Path, commit: str, retreat_derate: float | None) -> str:
     """Write ``safety.md``, ``safety.csv`` and ``runs.csv`` of ``runs`` (made at ``commit`` with
-    ``retreat_derate``) to ``out``; return the report."""
-    env = bench.environment()
+    ``retreat_derate``) to ``out``; return the report. The header and ``safety.csv`` name
+    ``commit``, the runs' own (the start of the run, or the merged chunks'), not the checkout's
+    at report time."""
+    env = {**bench.environment(), "commit": commit}
     table, rows = tables(runs, robots, methods)
     header = [
         "# Monte Carlo safety suite (benchmarks/safety.py)", "",

@@ -1,6 +1,7 @@
 """benchmarks/safety.py's per-run records: a large run split in seed chunks and merged gives
 the report of the whole run, and chunks that overlap or mix commits are refused."""
 
+import csv
 import dataclasses
 import math
 import sys
@@ -45,6 +46,11 @@ def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
     assert (commit, retreat_derate) == ("abc1234", None)
     assert _fields(merged) == _fields(runs)
     assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
+    # The report names the chunks' commit, not the checkout's that merges them.
+    text = safety.report(merged, ["mico2", "ur5"], METHODS, "merged", tmp_path / "out", commit, retreat_derate)
+    assert "commit abc1234," in text
+    with open(tmp_path / "out" / "safety.csv", newline="") as f:
+        assert {row["commit"] for row in csv.DictReader(f)} == {"abc1234"}
 
 
 def test_overlapping_chunks_are_refused(tmp_path, runs):
