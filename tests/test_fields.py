@@ -18,6 +18,8 @@ from vpf_qp.fields import (
     yield_pairs,
     orientation_speed,
     orientation_velocity,
+    orientation_zone,
+    position_zone,
     reanchor_start,
     repulsion_speed,
     repulsive_velocity,
@@ -118,17 +120,20 @@ def test_attraction_starts_at_the_floor_and_stays_there_beyond_the_start(c, extr
     assert attraction_speed(1e6, d0, c) == pytest.approx(floor, abs=1e-15)
 
 
-def _push_back_and_return(c: PlannerConfig, push: float, reanchor: bool, dt: float = 0.01):
+def _push_back_and_return(c: PlannerConfig, push: float, reanchor: str, dt: float = 0.01):
     """1-D closed loop on the goal distance: the arm starts at rest at d0 = 0.5 m and is pushed
     back by ``push`` (m) at a net 0.05 m/s (the repulsion winning), then follows the
-    attraction alone. Returns the time (s) from the end of the push until it is back at the
-    start distance, and the commanded speeds of the whole run."""
+    attraction alone. ``reanchor``: ``"none"`` (Eq. 2 on the plan's start), ``"new_zone"`` (the
+    start moved out with Eq. 2's zone of the new start) or ``"plan_zone"`` (moved out, the
+    plan's zone kept: the planner). Returns the time (s) from the end of the push until it is
+    back at the start distance, and the commanded speeds of the whole run."""
     d0 = d = 0.5
+    zone = position_zone(d0, c) if reanchor == "plan_zone" else None
     speeds, pushing, t_back = [], True, 0.0
     for _ in range(200_000):
-        if reanchor:
+        if reanchor != "none":
             d0 = reanchor_start(d, d0)
-        v = attraction_speed(d, d0, c)
+        v = attraction_speed(d, d0, c, zone)
         speeds.append(v)
         if pushing:
             d += 0.05 * dt
@@ -141,21 +146,39 @@ def _push_back_and_return(c: PlannerConfig, push: float, reanchor: bool, dt: flo
     raise AssertionError("never came back")
 
 
-@pytest.mark.parametrize(("push", "ratio"), [(0.02, 0.7), (0.1, 0.3), (0.3, 0.25)])
-def test_pushed_back_arm_reaccelerates_instead_of_crawling(push, ratio):
+def _time_to_cover(c: PlannerConfig, d0: float, distance: float, dt: float = 0.01) -> float:
+    """Time (s) the profile takes from rest at ``d0`` (m) to cover ``distance`` (m)."""
+    d, t = d0, 0.0
+    while d > d0 - distance:
+        d -= attraction_speed(d, d0, c) * dt
+        t += dt
+    return t
+
+
+@pytest.mark.parametrize("push", [0.02, 0.1, 0.3, 0.6])
+def test_pushed_back_arm_reaccelerates_as_fast_as_the_plan_started(push):
     """Beyond the start distance Eq. 2 gives only the floor speed (2.6 mm/s with the paper's
     parameters): 0.1 m of push-back took ~40 s to undo. Re-anchoring the start where the arm
-    was pushed to lets it re-accelerate along the sine, without a speed jump beyond the
-    profile's own acceleration (the largest slope times the plateau speed)."""
+    was pushed to lets it re-accelerate; keeping the plan's acceleration zone makes it do so as
+    fast as the plan itself started. The way back then takes at most the plan's own start over
+    its zone and the rest of the push at the plateau, with no acceleration beyond the plan's
+    own (the largest slope times the plateau speed). With Eq. 2's zone of the new start, a
+    push of 0.3 m took twice as long (22.6 s against 11.4 s), one of 0.6 m 2.3 times: the
+    profile leaves the floor exponentially, at a rate inversely proportional to the zone's
+    length."""
     c = PlannerConfig()
-    crawl_time, _ = _push_back_and_return(c, push, reanchor=False)
-    back_time, speeds = _push_back_and_return(c, push, reanchor=True)
+    crawl_time, _ = _push_back_and_return(c, push, reanchor="none")
+    long_zone_time, _ = _push_back_and_return(c, push, reanchor="new_zone")
+    back_time, speeds = _push_back_and_return(c, push, reanchor="plan_zone")
     floor = c.start_speed_floor * c.v_top
-    assert crawl_time == pytest.approx(push / floor, rel=0.05)  # the crawl the fix removes
-    print(f"push {push} m: back in {back_time:.1f} s instead of {crawl_time:.1f} s")
-    assert back_time < ratio * crawl_time
-    # The profile's fastest acceleration along the motion: slope (1/s) times speed (m/s).
-    bound = max_slope(c, 0.5 + push) * c.v_top
+    zone = position_zone(0.5, c)
+    assert crawl_time == pytest.approx(push / floor, rel=0.05)  # the crawl re-anchoring removes
+    print(f"push {push} m: back in {back_time:.1f} s; {long_zone_time:.1f} s with the new start's zone, "
+          f"{crawl_time:.1f} s without re-anchoring")
+    assert back_time <= _time_to_cover(c, 0.5, min(push, zone)) + max(push - zone, 0.0) / c.v_top + 0.05
+    if push > zone:
+        assert back_time < 0.6 * long_zone_time
+    bound = max_slope(c, 0.5) * c.v_top  # the plan's fastest acceleration along the motion (m/s^2)
     assert np.abs(np.diff(speeds)).max() / 0.01 <= bound * 1.01
 
 
@@ -165,8 +188,22 @@ def test_reanchor_keeps_the_start_within_the_profile_and_the_speed_continuous():
     assert reanchor_start(0.6, 0.5) == 0.6  # pushed out: start again from there
     for d0 in (0.1, 0.36, 0.5, 1.2):  # short start, d_acc_min zone, Eq. 2 zone
         for d in (d0 + 1e-9, d0 + 0.05, d0 + 0.5):
-            # The re-anchored speed at the arm's distance equals the one before re-anchoring.
-            assert attraction_speed(d, reanchor_start(d, d0), c) == pytest.approx(attraction_speed(d, d0, c), abs=1e-12)
+            # The re-anchored speed at the arm's distance equals the one before re-anchoring,
+            # with Eq. 2's zone of the new start or the plan's own.
+            before = attraction_speed(d, d0, c)
+            assert attraction_speed(d, reanchor_start(d, d0), c) == pytest.approx(before, abs=1e-12)
+            assert attraction_speed(d, reanchor_start(d, d0), c, position_zone(d0, c)) == pytest.approx(before, abs=1e-12)
+
+
+@FAST
+@given(configs(), st.floats(0.0, 3.0), st.floats(0.0, 1.0))
+def test_default_zones_are_eq2s(c, d0, u):
+    """Without a zone the profiles use Eq. 2's of their start (``d0 - d_max``, at least
+    ``d_acc_min``; the same on the angle, scaled): what the planner stores at a plan's start."""
+    assert position_zone(d0, c) == max(d0 - c.d_max, c.d_acc_min)
+    assert orientation_zone(d0, c) == max(d0 - c.theta_max, c.d_acc_min * c.theta_max / c.d_max)
+    assert attraction_speed(u * d0, d0, c) == attraction_speed(u * d0, d0, c, position_zone(d0, c))
+    assert orientation_speed(u * d0, d0, c) == orientation_speed(u * d0, d0, c, orientation_zone(d0, c))
 
 
 def test_default_start_speed_is_the_documented_floor():

@@ -15,14 +15,14 @@ ROBOT = load_robot("mico2")
 
 def _pushed_back_geometry():
     """Joint configurations q0 (the start), q1 (pushed back) and q2 (on the way in again), and
-    a goal position 0.3 m beyond q0's end effector, on the line from q1's through q0's, so
+    a goal position 0.45 m beyond q0's end effector, on the line from q1's through q0's, so
     that q1 is farther from the goal than the start by the whole push."""
     q0 = ROBOT.q_home.copy()
     q1 = q0 + np.array([0.15, -0.12, 0.1, 0.0, 0.0, 0.0])
     q2 = q1 + 0.3 * (q0 - q1)
     p0, p1 = ROBOT.ee_position(q0), ROBOT.ee_position(q1)
     u = (p0 - p1) / np.linalg.norm(p0 - p1)
-    goal = p0 + 0.3 * u
+    goal = p0 + 0.45 * u
     return q0, q1, q2, goal
 
 
@@ -31,7 +31,7 @@ def test_attraction_reaccelerates_after_a_push_back_beyond_the_start(solver):
     """Eq. 2 anchored on the start distance d0 gives only the floor speed beyond it, so an arm
     pushed back (by the repulsion) crawls home at 2.6 mm/s. The planner re-anchors d0 where
     the arm was pushed to: the command does not jump there (still the floor) and grows along
-    the acceleration sine as soon as the arm moves in again."""
+    the acceleration sine of the plan's own zone as soon as the arm moves in again."""
     config = PlannerConfig()
     planner = Planner(ROBOT, config, solver=solver, field="improved")
     q0, q1, q2, goal = _pushed_back_geometry()
@@ -45,8 +45,10 @@ def test_attraction_reaccelerates_after_a_push_back_beyond_the_start(solver):
     assert np.linalg.norm(pushed.info.v_att) == pytest.approx(floor, rel=1e-9)  # no jump at the push
     back = planner.step(q2, goal, (), 0.01)
     speed = float(np.linalg.norm(back.info.v_att))
-    # Without re-anchoring the speed would be the floor (d[2] > d0 = d[0]).
-    assert speed == pytest.approx(fields.attraction_speed(d[2], d[1], config), rel=1e-9)
+    # Without re-anchoring the speed would be the floor (d[2] > d0 = d[0]); with Eq. 2's zone of
+    # the new start it would be lower than on the plan's zone.
+    assert speed == pytest.approx(fields.attraction_speed(d[2], d[1], config, fields.position_zone(d[0], config)), rel=1e-9)
+    assert speed > fields.attraction_speed(d[2], d[1], config) * 1.05
     assert speed > 3.0 * floor
 
 

@@ -11,9 +11,11 @@ the paper leaves open, are in ``docs/fields.md``.
 Attraction (Eq. 1-2, "slow-fast-slow") acts on the end-effector: :func:`attraction_speed`,
 :func:`attraction_velocity`, and the same profile on the rotation angle,
 :func:`orientation_speed`, :func:`orientation_velocity`. ``d0`` (``theta0``) is the distance
-(angle) to the goal when the current plan started; the planner stores it and resets it on every
-re-plan (new goal, or the virtual target of section 2.3 reached), and moves it out with the arm
-when the repulsion pushes the arm beyond it (:func:`reanchor_start`).
+(angle) to the goal when the current plan started and ``zone`` the length of its acceleration
+zone (:func:`position_zone`, :func:`orientation_zone`); the planner stores both and resets them
+on every re-plan (new goal, or the virtual target of section 2.3 reached), and moves the start
+out with the arm, keeping the zone, when the repulsion pushes the arm beyond it
+(:func:`reanchor_start`).
 
 Repulsion (Eq. 3, with the buffer zone ``(d_s, d_f]``): :func:`repulsion_speed`,
 :func:`repulsive_velocity`. Yielding to a moving obstacle (not in the paper): :func:`yield_pairs`
@@ -64,22 +66,27 @@ _HALF_PI = 0.5 * math.pi
 # --------------------------------------------------------------------------------------------
 
 
-def _profile(x: float, x0: float, x_max: float, x_1: float, x_acc_min: float, floor: float) -> float:
+def acceleration_zone(x0: float, x_max: float, x_acc_min: float) -> float:
+    """Length of the acceleration zone below the start ``x0`` (m or rad): Eq. 2's
+    ``x0 - x_max``, or ``x_acc_min`` when that is shorter (also when ``x0 < x_max``, and for a
+    NaN from ``inf - inf``)."""
+    length = x0 - x_max
+    return length if length >= x_acc_min else x_acc_min
+
+
+def _profile(x: float, x0: float, length: float, x_1: float, floor: float) -> float:
     """Slow-fast-slow profile as a fraction of the plateau speed, in [0, 1].
 
-    ``x`` is the distance (or angle) to the goal, ``x0`` its value at the start of the plan.
-    The result is ``min(A(x), D(x))`` with the acceleration sine ``A`` over a zone of length
-    ``L = max(x0 - x_max, x_acc_min)`` below ``x0`` (floored at ``floor``; ``floor`` beyond ``x0``)
-    and the deceleration sine ``D`` below ``x_1``. With ``L = x0 - x_max`` this is Eq. 2 exactly
-    (``A`` is 1 below ``x_max``, ``D`` is 1 above ``x_1``), so one formula covers both the paper's
-    case and the short start (``x0 - x_max < x_acc_min``).
+    ``x`` is the distance (or angle) to the goal, ``x0`` the start of the acceleration zone and
+    ``length`` its length (:func:`acceleration_zone` for Eq. 2). The result is
+    ``min(A(x), D(x))`` with the acceleration sine ``A`` over ``[x0 - length, x0]`` (floored at
+    ``floor``; ``floor`` beyond ``x0``) and the deceleration sine ``D`` below ``x_1``. With
+    ``length = x0 - x_max`` this is Eq. 2 exactly (``A`` is 1 below ``x_max``, ``D`` is 1
+    above ``x_1``), so one formula covers both the paper's case and the short start.
     """
     if x <= 0.0:
         return 0.0
     decel = math.sin(_HALF_PI * x / x_1) if x < x_1 else 1.0
-    length = x0 - x_max
-    if not length >= x_acc_min:  # also catches NaN from inf - inf
-        length = x_acc_min
     u = (x0 - x) / length
     if u >= 1.0:
         accel = 1.0
@@ -90,10 +97,12 @@ def _profile(x: float, x0: float, x_max: float, x_1: float, x_acc_min: float, fl
     return accel if accel < decel else decel
 
 
-def attraction_speed(d: float, d0: float, config: PlannerConfig) -> float:
+def attraction_speed(d: float, d0: float, config: PlannerConfig, zone: float | None = None) -> float:
     """Attraction speed (m/s) of the end-effector at distance ``d`` (m) from the goal (Eq. 2).
 
-    ``d0`` (m) is the distance at the start of the current plan. With ``v = alpha * d_max``
+    ``d0`` (m) is the distance at the start of the current plan, ``zone`` (m) the length of
+    its acceleration zone: None for Eq. 2's (:func:`position_zone`), or the plan's own when its
+    start was re-anchored (:func:`reanchor_start`). With ``v = alpha * d_max``
     (``config.v_top``) and ``f = start_speed_floor``:
 
     * ``d > d0``: ``f * v`` (the arm was pushed back beyond its start);
@@ -108,7 +117,21 @@ def attraction_speed(d: float, d0: float, config: PlannerConfig) -> float:
     already below the floor (continuity at ``d0``).
     """
     c = config
-    return c.alpha * c.d_max * _profile(d, d0, c.d_max, c.d_1, c.d_acc_min, c.start_speed_floor)
+    zone = position_zone(d0, c) if zone is None else zone
+    return c.alpha * c.d_max * _profile(d, d0, zone, c.d_1, c.start_speed_floor)
+
+
+def position_zone(d0: float, config: PlannerConfig) -> float:
+    """Eq. 2's acceleration-zone length (m) of a plan starting ``d0`` (m) from the goal."""
+    return acceleration_zone(d0, config.d_max, config.d_acc_min)
+
+
+def orientation_zone(theta0: float, config: PlannerConfig) -> float:
+    """The acceleration-zone length (rad) of the orientation profile of a plan starting
+    ``theta0`` (rad) from the goal orientation: ``d_acc_min`` scaled to angles at the least,
+    ``d_acc_min * theta_max / d_max``."""
+    c = config
+    return acceleration_zone(theta0, c.theta_max, c.d_acc_min * c.theta_max / c.d_max)
 
 
 def reanchor_start(x: float, x0: float) -> float:
@@ -117,11 +140,15 @@ def reanchor_start(x: float, x0: float) -> float:
     Eq. 2 anchors the acceleration zone on the distance ``x0`` at the start of the plan; an arm
     pushed back beyond it (by the repulsion) would get only the floor speed
     ``start_speed_floor * v_top`` until it is back at ``x0``, a crawl of 2.6 mm/s with the
-    paper's parameters however far it was pushed. Re-anchoring the start where the arm now
-    is (``max(x0, x)``) treats the push-back as a new start from rest: the speed there is the
-    floor either way (the profile is continuous at the anchor, so re-anchoring never makes the
-    commanded speed jump), and as soon as the arm moves in again it re-accelerates along the
-    acceleration sine instead of crawling. Within the profile (``x <= x0``) nothing changes.
+    paper's parameters however far it was pushed. Re-anchoring the start where the arm now is
+    (``max(x0, x)``) treats the push-back as a new start from rest: the speed there is the floor
+    either way (the profile is continuous at the anchor, so re-anchoring never makes the
+    commanded speed jump), and as soon as the arm moves in again it re-accelerates. The caller
+    keeps the plan's acceleration zone (``zone`` of :func:`attraction_speed`), not Eq. 2's zone
+    of the new start (``x - x_max``): the profile leaves the floor exponentially, at a rate of
+    ``v_top pi / (2 zone)``, so a start 0.5 m from the goal pushed 0.3 m out came back in 22.6 s
+    on the new start's zone and in 11.4 s on the plan's (tests/test_fields.py). Within the
+    profile (``x <= x0``) nothing changes.
     """
     return x if x > x0 else x0
 
@@ -146,11 +173,13 @@ def _norm3(e: np.ndarray) -> float:
 
 
 def attraction_velocity(
-    p: np.ndarray, goal_p: np.ndarray, d0: float, config: PlannerConfig, out: np.ndarray | None = None
+    p: np.ndarray, goal_p: np.ndarray, d0: float, config: PlannerConfig, out: np.ndarray | None = None,
+    zone: float | None = None,
 ) -> np.ndarray:
     """Attraction velocity (3,) (m/s, world) of the end-effector at ``p`` towards ``goal_p`` (m).
 
-    Direction ``e = goal_p - p``, speed :func:`attraction_speed` of ``|e|`` (Euclidean distance).
+    Direction ``e = goal_p - p``, speed :func:`attraction_speed` of ``|e|`` (Euclidean distance)
+    with the start ``d0`` and acceleration ``zone`` (m, None for Eq. 2's).
     ``config.attraction_split`` decides which norm of the velocity equals that speed:
 
     * ``"euclidean"``: ``v = s * e / |e|_2``;
@@ -163,34 +192,36 @@ def attraction_velocity(
         out = np.empty(3)
     np.subtract(goal_p, p, out=out)
     d = _norm3(out)
-    return _along(out, attraction_speed(d, d0, config), d, config.attraction_split, out)
+    return _along(out, attraction_speed(d, d0, config, zone), d, config.attraction_split, out)
 
 
-def orientation_speed(theta: float, theta0: float, config: PlannerConfig) -> float:
+def orientation_speed(theta: float, theta0: float, config: PlannerConfig, zone: float | None = None) -> float:
     """Angular speed (rad/s) towards the goal orientation at rotation angle ``theta`` (rad).
 
     The attraction profile of :func:`attraction_speed` on the angle: ``theta_max``, ``theta_1``,
     ``alpha_rot`` in place of ``d_max``, ``d_1``, ``alpha`` (plateau ``alpha_rot * theta_max``),
-    the same ``start_speed_floor``, ``theta0`` (rad) the angle at the start of the plan. The
-    shortest acceleration zone is ``d_acc_min`` scaled to angles, ``d_acc_min * theta_max / d_max``.
+    the same ``start_speed_floor``, ``theta0`` (rad) the angle at the start of the plan and
+    ``zone`` (rad) its acceleration zone's length (None: :func:`orientation_zone`).
     """
     c = config
-    acc_min = c.d_acc_min * c.theta_max / c.d_max
-    return c.alpha_rot * c.theta_max * _profile(theta, theta0, c.theta_max, c.theta_1, acc_min, c.start_speed_floor)
+    zone = orientation_zone(theta0, c) if zone is None else zone
+    return c.alpha_rot * c.theta_max * _profile(theta, theta0, zone, c.theta_1, c.start_speed_floor)
 
 
-def orientation_velocity(R: np.ndarray, goal_R: np.ndarray, theta0: float, config: PlannerConfig) -> np.ndarray:
+def orientation_velocity(
+    R: np.ndarray, goal_R: np.ndarray, theta0: float, config: PlannerConfig, zone: float | None = None
+) -> np.ndarray:
     """Angular velocity (3,) (rad/s, world frame) turning orientation ``R`` towards ``goal_R``.
 
     ``R``, ``goal_R`` (3, 3) are rotation matrices from the end-effector frame to the world.
     The rotation still to do, in the world frame, is ``goal_R @ R.T = exp(theta * u)``;
     ``pinocchio.log3`` gives ``theta * u`` with ``theta`` in [0, pi] (stable near pi, where the
-    axis is chosen by pinocchio). The result is ``orientation_speed(theta, theta0) * u``, exactly
+    axis is chosen by pinocchio). The result is ``orientation_speed(theta, theta0, zone) * u``, exactly
     zero at the goal. The split is always Euclidean (a rotation vector has no meaningful L1 split).
     """
     w = pin.log3(goal_R @ R.T)
     theta = _norm3(w)
-    return _along(w, orientation_speed(theta, theta0, config), theta, "euclidean", w)
+    return _along(w, orientation_speed(theta, theta0, config, zone), theta, "euclidean", w)
 
 
 # --------------------------------------------------------------------------------------------

@@ -167,6 +167,8 @@ class _State:
     goal: Goal | None = None
     d0: float | None = None
     theta0: float | None = None
+    d_zone: float | None = None  # the plan's acceleration zones (m, rad), kept when d0, theta0 move out
+    theta_zone: float | None = None
     ee_velocity_prev: np.ndarray | None = None
     detour: _Detour | None = None
 
@@ -312,6 +314,8 @@ class Planner:
         goal_angle = 0.0 if goal.rotation is None else float(np.linalg.norm(pin.log3(goal.rotation @ pose.rotation.T)))
         if state.d0 is None:
             state.d0, state.theta0 = goal_distance, goal_angle
+            state.d_zone = fields.position_zone(goal_distance, config)
+            state.theta_zone = fields.orientation_zone(goal_angle, config)
         ee_velocity = J_ee[:3] @ state.dq_prev
 
         mode = "attract"
@@ -528,7 +532,7 @@ class Planner:
             q_pred = q_pred + dq_pred * dt
             d_pred = d_pred + (pairs.rate @ dq_pred - pairs.approach) * dt
             goal_distance = float(np.linalg.norm(goal.position - p))
-            v_att = self._position_attraction(p, goal.position, state.d0)
+            v_att = self._position_attraction(p, goal.position)
             result = self._resolve(
                 q_pred, dq_pred, dt, J_ee, v_att, omega_att, pairs, d_pred, goal, self._lookahead_workspace
             )
@@ -588,9 +592,10 @@ class Planner:
         # zone (or keeps the original start when that is farther): the arm reaches G at 71 % of
         # the plateau speed, the field's velocity there, and goes on accelerating.
         g_distance = float(np.linalg.norm(goal.position - target.point))
-        if g_distance > config.d_max:
-            state.d0 = max(state.d0, 2.0 * g_distance - config.d_max)
-        v_goal = self._position_attraction(target.point, goal.position, state.d0)
+        if g_distance > config.d_max and 2.0 * g_distance - config.d_max > state.d0:
+            state.d0 = 2.0 * g_distance - config.d_max
+            state.d_zone = fields.position_zone(state.d0, config)
+        v_goal = self._position_attraction(target.point, goal.position)
         a0 = (ee_velocity - state.ee_velocity_prev) / dt if state.ee_velocity_prev is not None else np.zeros(3)
         # The onset state is clipped to the detour's own limits: a pseudo-inverse near a
         # singularity can leave the end effector far faster than any profile should start.
@@ -642,7 +647,7 @@ class Planner:
         if state.goal is not None and _same_goal(key, state.goal_key):
             return state.goal
         parsed = self._parse_goal(goal)
-        state.d0 = state.theta0 = None  # a new goal starts a new slow-fast-slow motion
+        state.d0 = state.theta0 = None  # a new goal starts a new slow-fast-slow motion (and zones)
         state.detour = None
         self._monitor.reset()
         state.goal_key = key.copy() if isinstance(key, np.ndarray) else pin.SE3(key)
@@ -689,10 +694,12 @@ class Planner:
                 f"beyond the arm's reach of {self._reach:.3f} m"
             )
 
-    def _position_attraction(self, p: np.ndarray, goal_p: np.ndarray, d0: float) -> np.ndarray:
-        """The chosen field's attraction velocity at end-effector position ``p`` (m/s)."""
+    def _position_attraction(self, p: np.ndarray, goal_p: np.ndarray) -> np.ndarray:
+        """The chosen field's attraction velocity at end-effector position ``p`` (m/s), on the
+        plan's start and acceleration zone."""
         if self.field == "improved":
-            return fields.attraction_velocity(p, goal_p, d0, self.config)
+            state = self._state
+            return fields.attraction_velocity(p, goal_p, state.d0, self.config, zone=state.d_zone)
         return fields.traditional_attraction_velocity(p, goal_p, self.config)
 
     def _attraction(self, pose: pin.SE3, goal: Goal, mode: str) -> tuple[np.ndarray, np.ndarray | None]:
@@ -702,10 +709,10 @@ class Planner:
         """
         state = self._state
         target = state.detour.target.point if mode == "blocked" else goal.position
-        v_att = self._position_attraction(pose.translation, target, state.d0)
+        v_att = self._position_attraction(pose.translation, target)
         omega_att = None
         if goal.rotation is not None:
-            omega_att = fields.orientation_velocity(pose.rotation, goal.rotation, state.theta0, self.config)
+            omega_att = fields.orientation_velocity(pose.rotation, goal.rotation, state.theta0, self.config, state.theta_zone)
         return v_att, omega_att
 
 
