@@ -265,3 +265,27 @@ def test_a_run_allows_the_time_the_reach_takes_without_a_person():
         assert case.duration == round(case.human_end + alone + 4.0, 2)
         ratios.append(alone / (2.0 * base.path.length / v_top))
     assert ratios[0] < 1.0 < 1.3 < ratios[1], ratios
+
+
+def test_an_arm_pushed_back_by_a_reach_arrives_once_the_person_has_gone():
+    """jaco2 17: a fast reach pushes the arm from 0.37 to 0.72 m from its goal. Re-accelerating
+    over Eq. 2's zone of that new start (0.37 m long instead of the plan's 0.05 m), it was still
+    0.34 m from the goal when the allowance ran out; over the plan's own zone it arrives at
+    23.1 s of 25.4, keeping d_safe."""
+    robot = load_robot("jaco2")
+    planner = safety.make_planner(robot, "qp_ssm")
+    case = safety.draw_case(robot, 17)
+    goal_distance = []
+    step = planner.step
+
+    def logged(*args, **kwargs):
+        result = step(*args, **kwargs)
+        goal_distance.append(result.info.goal_distance)
+        return result
+
+    planner.step = logged
+    run = safety.run_case(robot, planner, case, "qp_ssm", judge="none")
+    pushed = goal_distance[int(case.human_end / safety.DT)]
+    assert pushed > goal_distance[0] + 0.3  # the person pushed the arm back
+    assert run.arrived, goal_distance[-1]
+    assert run.min_distance > PlannerConfig().d_safe
