@@ -522,7 +522,7 @@ class Planner:
         and the same field and resolver give the next command. A linearised prediction costs
         one resolution per step instead of a whole control step.
         """
-        config, state = self.config, self._state
+        config = self.config
         J_lin = J_ee[:3]
         ee_pairs = np.isin(pairs.links, self._ee_capsules)
         p, q_pred, d_pred, dq_pred = pose.translation.copy(), q.copy(), pairs.distance.copy(), dq
