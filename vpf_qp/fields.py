@@ -66,7 +66,7 @@ _HALF_PI = 0.5 * math.pi
 # --------------------------------------------------------------------------------------------
 
 
-def acceleration_zone(x0: float, x_max: float, x_acc_min: float) -> float:
+def _acceleration_zone(x0: float, x_max: float, x_acc_min: float) -> float:
     """Length of the acceleration zone below the start ``x0`` (m or rad): Eq. 2's
     ``x0 - x_max``, or ``x_acc_min`` when that is shorter (also when ``x0 < x_max``, and for a
     NaN from ``inf - inf``)."""
@@ -78,7 +78,7 @@ def _profile(x: float, x0: float, length: float, x_1: float, floor: float) -> fl
     """Slow-fast-slow profile as a fraction of the plateau speed, in [0, 1].
 
     ``x`` is the distance (or angle) to the goal, ``x0`` the start of the acceleration zone and
-    ``length`` its length (:func:`acceleration_zone` for Eq. 2). The result is
+    ``length`` its length (:func:`position_zone` or :func:`orientation_zone` for Eq. 2). The result is
     ``min(A(x), D(x))`` with the acceleration sine ``A`` over ``[x0 - length, x0]`` (floored at
     ``floor``; ``floor`` beyond ``x0``) and the deceleration sine ``D`` below ``x_1``. With
     ``length = x0 - x_max`` this is Eq. 2 exactly (``A`` is 1 below ``x_max``, ``D`` is 1
@@ -123,7 +123,7 @@ def attraction_speed(d: float, d0: float, config: PlannerConfig, zone: float | N
 
 def position_zone(d0: float, config: PlannerConfig) -> float:
     """Eq. 2's acceleration-zone length (m) of a plan starting ``d0`` (m) from the goal."""
-    return acceleration_zone(d0, config.d_max, config.d_acc_min)
+    return _acceleration_zone(d0, config.d_max, config.d_acc_min)
 
 
 def orientation_zone(theta0: float, config: PlannerConfig) -> float:
@@ -131,7 +131,7 @@ def orientation_zone(theta0: float, config: PlannerConfig) -> float:
     ``theta0`` (rad) from the goal orientation: ``d_acc_min`` scaled to angles at the least,
     ``d_acc_min * theta_max / d_max``."""
     c = config
-    return acceleration_zone(theta0, c.theta_max, c.d_acc_min * c.theta_max / c.d_max)
+    return _acceleration_zone(theta0, c.theta_max, c.d_acc_min * c.theta_max / c.d_max)
 
 
 def reanchor_start(x: float, x0: float) -> float:

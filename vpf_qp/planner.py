@@ -647,7 +647,8 @@ class Planner:
         if state.goal is not None and _same_goal(key, state.goal_key):
             return state.goal
         parsed = self._parse_goal(goal)
-        state.d0 = state.theta0 = None  # a new goal starts a new slow-fast-slow motion (and zones)
+        # A new goal starts a new slow-fast-slow motion: its start and zones are set by the next step.
+        state.d0 = state.theta0 = state.d_zone = state.theta_zone = None
         state.detour = None
         self._monitor.reset()
         state.goal_key = key.copy() if isinstance(key, np.ndarray) else pin.SE3(key)
