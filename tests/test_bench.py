@@ -94,3 +94,16 @@ def test_solver_comparison_script(tmp_path):
     assert module.main(["--per-robot", "1", "--robots", "mico2", "--solvers", "daqp_native,proxsuite", "--out", str(tmp_path)]) == 0
     text = (tmp_path / "solver_comparison.md").read_text()
     assert "| daqp_native |" in text and "| proxsuite |" in text and (tmp_path / "solver_comparison.png").stat().st_size > 0
+
+
+def test_tracker_script(capsys):
+    module = _script("tracker")
+    module.main(["--seeds", "2"])
+    rows = [line for line in capsys.readouterr().out.splitlines() if line.startswith("| ") and "tracker" not in line]
+    assert len(rows) == len(module.TRACKERS)
+    for line in rows:
+        numbers = [float(x) for cell in line.split("|")[2:-1] for x in cell.replace(",", " ").replace("/", " ").split()]
+        assert len(numbers) == 12 and all(np.isfinite(numbers))
+    # The seed-averaged lag of a fast reach: the latency (50-100 ms) plus the filter's, below 0.4 s.
+    pickup = float(rows[0].split("|")[3])
+    assert 0.1 < pickup < 0.4

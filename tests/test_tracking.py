@@ -11,7 +11,7 @@ import pytest
 
 from vpf_qp.errors import ConfigError, InputError
 from vpf_qp.geometry import MAX_SPEED, HumanArm
-from vpf_qp.tracking import Frame, SkeletonStream, SkeletonTracker, TrackerConfig
+from vpf_qp.tracking import ARM_JOINTS, Frame, SkeletonStream, SkeletonTracker, TrackerConfig
 
 SHOULDER = np.array([0.0, 0.6, 1.2])
 ELBOW = np.array([0.0, 0.6, 0.9])
@@ -112,7 +112,7 @@ def test_prediction_over_the_latency_beats_the_last_frame():
 def test_update_accepts_irregular_intervals_exactly_like_the_kalman_equations():
     """One joint coordinate against a textbook Kalman filter with F, Q of the white-noise
     acceleration model, over uneven intervals."""
-    config = TrackerConfig()
+    config = TrackerConfig(manoeuvre_noise=None)
     tracker = SkeletonTracker(config)
     rng = np.random.default_rng(0)
     times = np.cumsum(rng.uniform(0.01, 0.2, 15))
@@ -242,6 +242,115 @@ def test_reset_forgets_the_frames():
     tracker.reset()
     assert tracker.arm(1.0) is None and tracker.ignored == 0
     assert tracker.update(0.5, frame())
+
+
+# --- the interacting multiple model -------------------------------------------------------------
+
+IMM = TrackerConfig(acceleration_noise=0.05, manoeuvre_noise=30.0)
+ONSET, REACH_TIME, REACH = 3.0, 0.4, 0.5  # s, s, m: a minimum-jerk reach peaking at 2.3 m/s
+
+
+def reach(offset) -> callable:
+    """A joint standing still until ``ONSET``, then reaching ``REACH`` m along x."""
+    def position(t):
+        s = min(max((t - ONSET) / REACH_TIME, 0.0), 1.0)
+        return offset + np.array([REACH * (10 * s**3 - 15 * s**4 + 6 * s**5), 0.0, 0.0])
+    return position
+
+
+REACHING_ARM = {name: reach(p) for name, p in (("shoulder", SHOULDER), ("elbow", ELBOW), ("wrist", WRIST), ("hand", HAND))}
+
+
+def test_imm_config_is_validated_and_lists_its_models():
+    assert TrackerConfig().process_noises == (1.0, 30.0)
+    assert TrackerConfig(manoeuvre_noise=None).process_noises == (1.0,)
+    for bad in ({"manoeuvre_noise": 0.0}, {"manoeuvre_noise": math.nan}, {"manoeuvre_rate": 0.0},
+                {"settle_rate": -1.0}, {"settle_rate": "2"}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            TrackerConfig(**bad)
+    assert SkeletonTracker(TrackerConfig(manoeuvre_noise=None)).manoeuvre_probability == 0.0
+    assert SkeletonTracker().manoeuvre_probability == pytest.approx(1 / 3)  # the chain's 1/s : 2/s  # the chain's 1/s : 2/s
+
+
+def test_imm_of_two_equal_models_is_the_single_filter():
+    """With the same q in both models the mixing has no spread and the likelihoods are equal: the
+    estimate is the plain Kalman filter's and the model probabilities stay at the chain's."""
+    stream = SkeletonStream(rigid(tip=True), seed=9, noise=NOISE, dropout=0.2, mean_burst=2.0)
+    single = SkeletonTracker(TrackerConfig(manoeuvre_noise=None))
+    twin = SkeletonTracker(TrackerConfig(manoeuvre_noise=1.0, manoeuvre_rate=0.5, settle_rate=3.0))
+    for f in stream.frames(0.0, 3.0):
+        joints = dict(f.joints) if f.capture < 1.0 or f.capture > 2.0 else {j: f.joints[j] for j in ARM_JOINTS}
+        assert single.update(f.capture, joints) == twin.update(f.capture, joints)
+        a, b = single.arm(f.delivery), twin.arm(f.delivery)
+        np.testing.assert_allclose([getattr(b, j) for j in ARM_JOINTS], [getattr(a, j) for j in ARM_JOINTS], atol=1e-12)
+        np.testing.assert_allclose(b.velocities, a.velocities, atol=1e-10)
+        assert twin.manoeuvre_probability == pytest.approx(0.5 / 3.5, abs=1e-12)
+
+
+def test_imm_model_transition_is_the_exact_markov_chain():
+    from scipy.linalg import expm
+
+    tracker = SkeletonTracker(TrackerConfig(manoeuvre_noise=30.0, manoeuvre_rate=0.7, settle_rate=2.5))
+    generator = np.array([[-0.7, 0.7], [2.5, -2.5]])
+    for dt in (1e-4, 1 / 30, 0.2, 5.0):
+        np.testing.assert_allclose(tracker._transition(dt), expm(generator * dt), atol=1e-14)
+
+
+def _reach_runs(config: TrackerConfig, seeds: int = 8) -> dict[str, np.ndarray]:
+    """A 100 Hz loop over :data:`REACHING_ARM`'s stream per seed: per tick (rows: seeds) the
+    time from the onset, the tracked hand, its velocity, the truth and the manoeuvre
+    probability."""
+    ticks = np.arange(0.0, ONSET + REACH_TIME + 0.5, 0.01)
+    out = {"t": ticks - ONSET, "hand": [], "velocity": [], "truth": [], "manoeuvre": []}
+    for seed in range(seeds):
+        stream = SkeletonStream(REACHING_ARM, seed=seed, noise=NOISE, latency=(0.05, 0.1))
+        tracker, frames, i = SkeletonTracker(config), stream.frames(0.0, ticks[-1]), 0
+        rows = {key: [] for key in ("hand", "velocity", "truth", "manoeuvre")}
+        for now in ticks:
+            while i < len(frames) and frames[i].delivery <= now:
+                tracker.update(frames[i].capture, frames[i].joints)
+                i += 1
+            arm = tracker.arm(now)
+            rows["hand"].append(arm.hand if arm is not None else np.full(3, np.nan))
+            rows["velocity"].append(arm.velocities[3] if arm is not None else np.full(3, np.nan))
+            rows["truth"].append(stream.truth(now)["hand"])
+            rows["manoeuvre"].append(tracker.manoeuvre_probability)
+        for key, value in rows.items():
+            out[key].append(value)
+    return {key: np.array(value) for key, value in out.items()}
+
+
+def _standing_speed(runs) -> float:
+    """Median tracked hand speed (m/s) over the second before the reach."""
+    still = (runs["t"] >= -2.0) & (runs["t"] < -0.1)
+    return float(np.median(np.linalg.norm(runs["velocity"][:, still], axis=-1)))
+
+
+def _pickup(runs) -> float:
+    """Seconds from the onset until the seed-averaged tracked speed along the reach passes half
+    the peak: the filter's lag with the noise averaged out."""
+    mean = runs["velocity"][:, :, 0].mean(axis=0)
+    return float(runs["t"][np.flatnonzero((runs["t"] >= 0.0) & (mean > 0.5 * 1.875 * REACH / REACH_TIME))[0]])
+
+
+def test_default_imm_picks_a_fast_reach_up_sooner_without_more_standing_noise():
+    single, imm = _reach_runs(TrackerConfig(manoeuvre_noise=None)), _reach_runs(TrackerConfig())
+    assert _standing_speed(imm) == pytest.approx(_standing_speed(single), rel=0.1)
+    assert _pickup(imm) <= _pickup(single) - 0.02
+    # Every run sees the reach as a manoeuvre (its start and its stop), the standing person not.
+    reach = (imm["t"] >= 0.0) & (imm["t"] <= REACH_TIME + 0.3)
+    assert np.all(imm["manoeuvre"][:, reach].max(axis=1) > 0.8)
+    assert np.median(imm["manoeuvre"][:, imm["t"] < -0.1]) < 0.05
+
+
+def test_imm_with_a_low_steady_noise_stills_a_standing_person():
+    """A steady q of 0.05: a standing person's velocity noise below half the one filter's of q = 1,
+    the hand predicted during the fast reach no worse."""
+    single, imm = _reach_runs(TrackerConfig(manoeuvre_noise=None)), _reach_runs(IMM)
+    assert _standing_speed(imm) < 0.5 * _standing_speed(single)
+    reach = (single["t"] >= 0.0) & (single["t"] <= REACH_TIME + 0.3)
+    error = lambda runs: rms(runs["hand"][:, reach] - runs["truth"][:, reach])
+    assert error(imm) <= error(single)
 
 
 # --- the stream simulator -----------------------------------------------------------------------

@@ -3,9 +3,10 @@
 A skeleton tracker (Kinect v2 and its kind) reports the joints ``shoulder``, ``elbow``,
 ``wrist``, ``hand`` (palm centre) and optionally ``hand_tip`` (finger tips) about 30 times a
 second, with 1-2 cm of noise, dropped frames and 50-100 ms of latency. :class:`SkeletonTracker`
-runs one constant-velocity Kalman filter per joint on the frames' *capture* times and predicts
-the arm to the planner's clock, so the latency is compensated and the planner's dampers get
-filtered joint velocities. :class:`SkeletonStream` is a seeded simulator of such a stream for
+runs constant-velocity Kalman filters per joint on the frames' *capture* times (by default an
+interacting multiple model of a steady and a manoeuvring person) and predicts the arm to the
+planner's clock, so the latency is compensated and the planner's dampers get filtered joint
+velocities. :class:`SkeletonStream` is a seeded simulator of such a stream for
 tests and Monte Carlo runs.
 
 Positions are in the world frame (the robot base frame, z up) in metres, velocities in m/s,
@@ -30,6 +31,8 @@ TRACKED_JOINTS = ARM_JOINTS + ("hand_tip",)
 _TIP = len(ARM_JOINTS)
 #: Consecutive joints whose distance is a body segment (hand-to-tip included), for the frame check.
 _SEGMENTS = tuple(zip(TRACKED_JOINTS[:-1], TRACKED_JOINTS[1:]))
+#: Least probability of a model after a frame (IMM): no evidence makes a model impossible.
+_MODE_FLOOR = 1e-9
 
 
 def _positive(owner: str, name: str, value, *, allow_zero: bool = False) -> float:
@@ -58,6 +61,18 @@ class TrackerConfig:
       smallest error of the arm predicted over the latency for a 0.4 s reach peaking at 2.3 m/s,
       and is within 20 % of the best for constant-velocity motion (where smaller q is better).
       Larger q follows a starting or stopping hand sooner but passes more noise to the velocity.
+      With ``manoeuvre_noise`` it is the q of the *steady* model.
+    * ``manoeuvre_noise`` (m^2/s^3, 30.0) -- the q of a second, *manoeuvre* model: the filter is
+      an interacting multiple model (IMM) of a steady person (``acceleration_noise``) and one
+      who starts or stops a reach (this q), mixed by their probabilities every frame. The
+      steady model keeps a standing person's jitter as low as one filter of its q would, and the
+      manoeuvre model takes over within a few frames of a hand accelerating: a fast reach is
+      picked up about 30 ms sooner (``benchmarks/tracker.py``, docs/safety.md). None: one
+      constant-velocity filter of ``acceleration_noise``.
+    * ``manoeuvre_rate``, ``settle_rate`` (1/s, 1.0 and 2.0) -- rates of the Markov chain between
+      the models: steady -> manoeuvre and back. 1/rate is the mean time in a mode (a reach lasts
+      about 0.5 s); the transition probabilities over a frame interval dt are the chain's exact
+      ones, so dropped frames only lengthen the interval.
     * ``initial_speed`` (m/s, 2.0) -- standard deviation of the velocity prior of a joint's first
       frame (its velocity is taken as 0): the 2 m/s hand speed of ISO 13855.
     * ``radii`` -- (upper arm, forearm, hand) capsule radii (m), or None for
@@ -70,10 +85,16 @@ class TrackerConfig:
     acceleration_noise: float = 1.0
     initial_speed: float = 2.0
     radii: tuple[float, float, float] | None = None
+    manoeuvre_noise: float | None = 30.0
+    manoeuvre_rate: float = 1.0
+    settle_rate: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("timeout", "max_prediction", "measurement_noise", "acceleration_noise", "initial_speed"):
+        for name in ("timeout", "max_prediction", "measurement_noise", "acceleration_noise", "initial_speed",
+                     "manoeuvre_rate", "settle_rate"):
             _positive("TrackerConfig", name, getattr(self, name))
+        if self.manoeuvre_noise is not None:
+            _positive("TrackerConfig", "manoeuvre_noise", self.manoeuvre_noise)
         if self.radii is not None:
             radii = tuple(self.radii)
             if len(radii) != 3:
@@ -83,14 +104,25 @@ class TrackerConfig:
                     raise ConfigError(f"TrackerConfig.radii: {r} m is above {MAX_ARM_RADIUS} m (a unit error?)")
             object.__setattr__(self, "radii", tuple(float(r) for r in radii))
 
+    @property
+    def process_noises(self) -> tuple[float, ...]:
+        """The q (m^2/s^3) of each model, steady first: one without ``manoeuvre_noise``."""
+        q = (self.acceleration_noise,)
+        return q if self.manoeuvre_noise is None else q + (self.manoeuvre_noise,)
+
 
 class SkeletonTracker:
-    """Per-joint constant-velocity Kalman filters over a skeleton stream.
+    """Per-joint constant-velocity Kalman filters over a skeleton stream, one model or an
+    interacting multiple model (IMM) of a steady and a manoeuvring person.
 
     Each coordinate of each joint has the state (position, velocity) with the white-noise
-    acceleration model; the three coordinates of a joint share one 2x2 covariance (isotropic
-    noise), so the state is ``(5, 3)`` positions, ``(5, 3)`` velocities and ``(5, 2, 2)``
-    covariances. All joints are kept at the capture time of the newest accepted frame.
+    acceleration model, one per model (:attr:`TrackerConfig.process_noises`); the three
+    coordinates of a joint share one 2x2 covariance (isotropic noise), so the state is
+    ``(m, 5, 3)`` positions and velocities and ``(m, 5, 2, 2)`` covariances for ``m`` models.
+    The model is the whole arm's (a person reaches with hand, wrist and elbow together), so its
+    ``(m,)`` probabilities are updated by the likelihood of every measured joint at once. With
+    one model this is the plain Kalman filter. All joints are kept at the capture time of the
+    newest accepted frame; :meth:`arm` reads the estimate combined over the models.
 
     Frame order: a frame whose capture time is not later than the newest accepted one (a
     duplicate, or one overtaken in delivery) is ignored and counted in :attr:`ignored`: a
@@ -103,15 +135,19 @@ class SkeletonTracker:
         if not isinstance(self.config, TrackerConfig):
             raise InputError(f"config: expected a TrackerConfig, got {type(self.config).__name__}")
         self._r2 = self.config.measurement_noise**2
+        self._q = np.array(self.config.process_noises)[:, None]  # (m, 1): broadcast over joints
         self.reset()
 
     def reset(self) -> None:
         """Forget every frame (a new person, or the tracker re-acquired)."""
-        n = len(TRACKED_JOINTS)
+        n, m = len(TRACKED_JOINTS), len(self._q)
         self._t: float | None = None  # capture time of the state (s)
-        self._p = np.zeros((n, 3))
-        self._v = np.zeros((n, 3))
-        self._P = np.zeros((n, 2, 2))
+        self._p = np.zeros((m, n, 3))
+        self._v = np.zeros((m, n, 3))
+        self._P = np.zeros((m, n, 2, 2))
+        self._mode = self._stationary_modes()  # probability of each model
+        self._position = np.zeros((n, 3))  # the estimate combined over the models
+        self._velocity = np.zeros((n, 3))
         self._seen = np.zeros(n, dtype=bool)
         self._measured_at = np.full(n, -math.inf)  # capture time of each joint's last measurement
         #: Frames ignored because they were not newer than the newest accepted one.
@@ -121,6 +157,12 @@ class SkeletonTracker:
     def timestamp(self) -> float | None:
         """Capture time (s) of the newest accepted frame, None before the first."""
         return self._t
+
+    @property
+    def manoeuvre_probability(self) -> float:
+        """Probability of the manoeuvre model at the newest frame (its prior before the first);
+        0 without ``manoeuvre_noise``."""
+        return float(self._mode[1]) if len(self._mode) > 1 else 0.0
 
     def update(self, timestamp: float, joints: Mapping[str, object]) -> bool:
         """Take one frame captured at ``timestamp`` (s); return whether it was used.
@@ -150,6 +192,7 @@ class SkeletonTracker:
             self.ignored += 1
             return False
         if self._t is not None:
+            self._mix(t - self._t)
             self._predict(t - self._t)
         self._t = t
         has_tip = "hand_tip" in z
@@ -158,34 +201,82 @@ class SkeletonTracker:
         Z = np.stack([z[j] for j in ARM_JOINTS] + ([z["hand_tip"]] if has_tip else [np.zeros(3)]))
         self._correct(Z, measured & self._seen)
         new = measured & ~self._seen
-        self._p[new] = Z[new]
-        self._v[new] = 0.0
-        self._P[new] = np.diag([self._r2, self.config.initial_speed**2])
+        self._p[:, new] = Z[new]
+        self._v[:, new] = 0.0
+        self._P[:, new] = np.diag([self._r2, self.config.initial_speed**2])
         self._seen |= measured
         self._measured_at[measured] = t
+        # The models' mean, as the steady model's estimate plus the weighted offsets of the others:
+        # exact where they agree (a joint's first frame).
+        self._position = self._p[0] + np.einsum("m,mnd->nd", self._mode[1:], self._p[1:] - self._p[0])
+        self._velocity = self._v[0] + np.einsum("m,mnd->nd", self._mode[1:], self._v[1:] - self._v[0])
         return True
 
+    def _transition(self, dt: float) -> np.ndarray:
+        """(m, m) probabilities of being in model j ``dt`` seconds after model i: the exact
+        two-state Markov chain of ``manoeuvre_rate`` and ``settle_rate``."""
+        if len(self._q) == 1:
+            return np.ones((1, 1))
+        up, down = self.config.manoeuvre_rate, self.config.settle_rate
+        moved = -math.expm1(-(up + down) * dt) / (up + down)
+        return np.array([[1.0 - up * moved, up * moved], [down * moved, 1.0 - down * moved]])
+
+    def _stationary_modes(self) -> np.ndarray:
+        """The chain's long-run model probabilities: the prior before the first frame."""
+        if len(self._q) == 1:
+            return np.ones(1)
+        up, down = self.config.manoeuvre_rate, self.config.settle_rate
+        return np.array([down, up]) / (up + down)
+
+    def _mix(self, dt: float) -> None:
+        """IMM interaction: each model restarts from the others' estimates weighted by the
+        probability that the arm was in them, given that it is in this model now. The spread
+        of the estimates joins the covariance, averaged over the coordinates to keep it
+        isotropic. The identity for one model."""
+        if len(self._q) == 1:
+            return
+        transition = self._transition(dt)
+        predicted = self._mode @ transition  # (m,)
+        weight = self._mode[:, None] * transition / predicted  # (from, to)
+        p = np.einsum("ij,ind->jnd", weight, self._p)
+        v = np.einsum("ij,ind->jnd", weight, self._v)
+        dp = self._p[:, None] - p[None]  # (from, to, n, 3)
+        dv = self._v[:, None] - v[None]
+        spread = np.stack([(dp * dp).mean(-1), (dp * dv).mean(-1), (dp * dv).mean(-1), (dv * dv).mean(-1)], -1)
+        spread = spread.reshape(*spread.shape[:-1], 2, 2)  # (from, to, n, 2, 2)
+        self._P = np.einsum("ij,ijnab->jnab", weight, self._P[:, None] + spread)
+        self._p, self._v, self._mode = p, v, predicted
+
     def _predict(self, dt: float) -> None:
-        """Move every joint ``dt`` seconds ahead: x = F x, P = F P F' + Q(dt)."""
-        q = self.config.acceleration_noise
+        """Move every joint ``dt`` seconds ahead in every model: x = F x, P = F P F' + Q(dt)."""
+        q = self._q
         self._p += self._v * dt
         P = self._P
-        p00, p01, p11 = P[:, 0, 0], P[:, 0, 1], P[:, 1, 1]
+        p00, p01, p11 = P[..., 0, 0], P[..., 0, 1], P[..., 1, 1]
         n00 = p00 + 2.0 * dt * p01 + dt * dt * p11 + q * dt**3 / 3.0
         n01 = p01 + dt * p11 + q * dt * dt / 2.0
         n11 = p11 + q * dt
-        P[:, 0, 0], P[:, 0, 1], P[:, 1, 0], P[:, 1, 1] = n00, n01, n01, n11
+        P[..., 0, 0], P[..., 0, 1], P[..., 1, 0], P[..., 1, 1] = n00, n01, n01, n11
 
     def _correct(self, Z: np.ndarray, rows: np.ndarray) -> None:
         """Kalman update of the joints ``rows`` (bool mask) with position measurements ``Z``
-        (H = [1 0]). Computed on every joint with the other joints' gain zeroed: cheaper than
-        indexing tiny arrays."""
+        (H = [1 0]) in every model, and Bayes' rule on the model probabilities with each
+        model's innovation likelihood over the measured joints. Computed on every joint with the other joints' gain
+        zeroed: cheaper than indexing tiny arrays."""
         P = self._P
-        gain = P[:, :, 0] * (rows / (P[:, 0, 0] + self._r2))[:, None]  # (n, 2): position, velocity
+        S = P[..., 0, 0] + self._r2  # (m, n) innovation variance per coordinate
+        gain = P[..., :, 0] * (rows / S)[..., None]  # (m, n, 2): position, velocity
         innovation = Z - self._p
-        self._p += gain[:, :1] * innovation
-        self._v += gain[:, 1:] * innovation
-        P -= gain[:, :, None] * P[:, 0, None, :]
+        self._p += gain[..., :1] * innovation
+        self._v += gain[..., 1:] * innovation
+        P -= gain[..., :, None] * P[..., 0, None, :]
+        if len(self._q) > 1:
+            log_likelihood = -0.5 * np.einsum("mnd,mnd->mn", innovation, innovation) / S - 1.5 * np.log(S)
+            log_likelihood = log_likelihood @ rows  # (m,): Gaussian, up to a constant, over the measured joints
+            posterior = self._mode * np.exp(log_likelihood - log_likelihood.max())
+            # The floor keeps every model reachable by the mixing however one-sided the evidence.
+            posterior = np.maximum(posterior / posterior.sum(), _MODE_FLOOR)
+            self._mode = posterior / posterior.sum()
 
     def age(self, now: float) -> float:
         """Seconds since the capture of the newest accepted frame (inf before the first)."""
@@ -203,6 +294,7 @@ class SkeletonTracker:
         ``clip(now - timestamp, 0, max_prediction)`` (the latency, plus the time since the
         frame arrived); without, the arm is the filtered state at the newest frame's capture
         time (what a separation bound built on the measured position needs, docs/safety.md).
+        Positions and velocities are the models' estimates weighted by their probabilities.
         ``velocities`` are the filtered joint velocities (m/s), each capped at
         :data:`~vpf_qp.geometry.MAX_SPEED` (only a glitch reaches it). The hand capsule ends at
         ``hand_tip`` while the tip has been measured within ``timeout`` of the newest frame,
@@ -214,11 +306,11 @@ class SkeletonTracker:
         horizon = min(max(now - self._t, 0.0), self.config.max_prediction) if predict else 0.0
         end = _TIP if self._t - self._measured_at[_TIP] <= self.config.timeout else _TIP - 1
         rows = [0, 1, 2, end]
-        v = self._v[rows]
+        v = self._velocity[rows]
         speed = np.sqrt(np.einsum("ij,ij->i", v, v))
         if speed.max() > MAX_SPEED:
             v = v * np.minimum(1.0, MAX_SPEED / np.maximum(speed, MAX_SPEED))[:, None]
-        p = self._p[rows] + horizon * v
+        p = self._position[rows] + horizon * v
         return HumanArm(p[0], p[1], p[2], p[3], velocities=v, radii=self.config.radii)
 
 
