@@ -39,8 +39,8 @@ JOINTS = {"shoulder": [0.0, 0.6, 1.2], "elbow": [0.0, 0.6, 0.9], "wrist": [0.25,
 TRACKERS = {
     "one model, q = 1 (the default before the IMM)": TrackerConfig(acceleration_noise=1.0, manoeuvre_noise=None),
     "one model, q = 10": TrackerConfig(acceleration_noise=10.0, manoeuvre_noise=None),
-    "IMM, q = 1 / 30 (TrackerConfig())": TrackerConfig(),
-    "IMM, q = 0.05 / 30": TrackerConfig(acceleration_noise=0.05),
+    "IMM, q = 1 / 30": TrackerConfig(acceleration_noise=1.0),
+    "IMM, q = 0.05 / 30 (TrackerConfig())": TrackerConfig(),
 }
 
 

@@ -27,6 +27,8 @@ def test_defaults_are_the_papers():
         ({"attraction_split": "l2"}, "attraction_split"),
         ({"detour_profile": "spline"}, "detour_profile"),
         ({"w_position": 0.0, "w_orientation": 0.0}, "w_position"),
+        ({"yield_uncertainty": -0.1}, "yield_uncertainty"),
+        ({"yield_uncertainty": math.inf}, "yield_uncertainty"),
     ],
 )
 def test_inconsistent_parameters_are_refused_with_the_field_named(changes, field):

@@ -15,6 +15,7 @@ from vpf_qp.fields import (
     attraction_speed,
     attraction_velocity,
     combine_repulsion,
+    expected_closing_speed,
     yield_pairs,
     orientation_speed,
     orientation_velocity,
@@ -574,3 +575,23 @@ def test_yield_pairs_leave_out_approaches_that_reach_d_safe_only_beyond_the_hori
     assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 10.0).tolist() == [1, 2]
     assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 2.0).tolist() == [0]  # the nearest fast one
     assert yield_pairs(obstacle, distance, approach, 0.8, 0.05, 0.5).size == 0
+
+
+def test_expected_closing_speed_is_the_mean_positive_part_of_a_gaussian_speed():
+    from scipy import integrate, stats
+
+    approach = np.array([-1.0, -0.2, 0.0, 0.1, 0.5, 2.0, 0.3, -0.3])
+    sigma = np.array([0.3, 0.3, 0.3, 0.2, 0.1, 0.4, 0.0, 0.0])
+    got = expected_closing_speed(approach, sigma)
+    for a, s, value in zip(approach, sigma, got):
+        if s == 0.0:
+            assert value == max(a, 0.0)  # a known speed: the yield term as before
+        else:
+            reference = integrate.quad(lambda x: x * stats.norm.pdf(x, a, s), 0.0, np.inf, epsabs=1e-13)[0]
+            assert value == pytest.approx(reference, rel=1e-7, abs=1e-12)
+    assert expected_closing_speed(np.zeros(1), 0.3)[0] == pytest.approx(0.3 / math.sqrt(2 * math.pi))
+    # Above max(a, 0) by at most s / sqrt(2 pi), and increasing in the tracked speed.
+    grid = np.linspace(-2.0, 2.0, 401)
+    e = expected_closing_speed(grid, 0.25)
+    assert np.all(e >= np.maximum(grid, 0.0)) and np.all(e <= np.maximum(grid, 0.0) + 0.25 / math.sqrt(2 * math.pi) + 1e-15)
+    assert np.all(np.diff(e) > 0.0)

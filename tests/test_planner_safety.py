@@ -85,3 +85,35 @@ def test_separation_monitoring_slows_the_task_and_stops_it_when_a_person_is_too_
 
     no_person = vpf_qp.Planner(robot, ssm=ssm).step(q, goal, [vpf_qp.Sphere(goal + 0.5, 0.05)], DT)
     assert no_person.info.separation is None and no_person.info.ssm_scale == 1.0
+
+
+def test_yield_uncertainty_keeps_the_arm_back_from_a_tracked_person_standing_near_it(robot):
+    """A person standing still 0.30 m from the arm, outside d_influence, tracked without noise (a
+    filtered velocity of exactly 0): with ``yield_uncertainty`` the arm backs off at the expected
+    positive part of a closing speed that errs by that much; without it, or for the same arm
+    passed as an obstacle with known velocities, it holds its pose."""
+    from vpf_qp.config import PlannerConfig
+
+    person = _arm_joints(np.zeros(3))
+
+    def run(uncertainty: float, tracked: bool, steps: int = 100) -> tuple[float, float]:
+        config = PlannerConfig(yield_uncertainty=uncertainty)
+        tracker = SkeletonTracker() if tracked else None
+        planner = vpf_qp.Planner(robot, config, tracker=tracker)
+        obstacles = [] if tracked else [vpf_qp.HumanArm(**person)]
+        q, distances = robot.q_home.copy(), []
+        for k in range(steps):
+            t = k * DT
+            if tracked and k % 3 == 0:
+                tracker.update(t, person)
+            step = planner.step(q, robot.q_home, obstacles, DT, now=t if tracked else None)
+            assert np.all(np.isfinite(step.dq))
+            distances.append(step.info.min_distance)
+            q = robot.integrate(q, step.dq, DT)
+        return distances[0], distances[-1]
+
+    start, held = run(0.0, tracked=True)
+    assert PlannerConfig().d_influence < start < 0.35
+    assert held == pytest.approx(start, abs=1e-6)
+    assert run(0.3, tracked=False)[1] == pytest.approx(start, abs=1e-6)
+    assert run(0.3, tracked=True)[1] > start + 0.02

@@ -246,7 +246,6 @@ def test_reset_forgets_the_frames():
 
 # --- the interacting multiple model -------------------------------------------------------------
 
-IMM = TrackerConfig(acceleration_noise=0.05, manoeuvre_noise=30.0)
 ONSET, REACH_TIME, REACH = 3.0, 0.4, 0.5  # s, s, m: a minimum-jerk reach peaking at 2.3 m/s
 
 
@@ -259,11 +258,12 @@ def reach(offset) -> callable:
 
 
 REACHING_ARM = {name: reach(p) for name, p in (("shoulder", SHOULDER), ("elbow", ELBOW), ("wrist", WRIST), ("hand", HAND))}
+SINGLE = TrackerConfig(acceleration_noise=1.0, manoeuvre_noise=None)  # the default before the IMM
 
 
 def test_imm_config_is_validated_and_lists_its_models():
-    assert TrackerConfig().process_noises == (1.0, 30.0)
-    assert TrackerConfig(manoeuvre_noise=None).process_noises == (1.0,)
+    assert TrackerConfig().process_noises == (0.05, 30.0)
+    assert TrackerConfig(manoeuvre_noise=None).process_noises == (0.05,)
     for bad in ({"manoeuvre_noise": 0.0}, {"manoeuvre_noise": math.nan}, {"manoeuvre_rate": 0.0},
                 {"settle_rate": -1.0}, {"settle_rate": "2"}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
@@ -276,8 +276,8 @@ def test_imm_of_two_equal_models_is_the_single_filter():
     """With the same q in both models the mixing has no spread and the likelihoods are equal: the
     estimate is the plain Kalman filter's and the model probabilities stay at the chain's."""
     stream = SkeletonStream(rigid(tip=True), seed=9, noise=NOISE, dropout=0.2, mean_burst=2.0)
-    single = SkeletonTracker(TrackerConfig(manoeuvre_noise=None))
-    twin = SkeletonTracker(TrackerConfig(manoeuvre_noise=1.0, manoeuvre_rate=0.5, settle_rate=3.0))
+    single = SkeletonTracker(SINGLE)
+    twin = SkeletonTracker(TrackerConfig(acceleration_noise=1.0, manoeuvre_noise=1.0, manoeuvre_rate=0.5, settle_rate=3.0))
     for f in stream.frames(0.0, 3.0):
         joints = dict(f.joints) if f.capture < 1.0 or f.capture > 2.0 else {j: f.joints[j] for j in ARM_JOINTS}
         assert single.update(f.capture, joints) == twin.update(f.capture, joints)
@@ -333,24 +333,25 @@ def _pickup(runs) -> float:
     return float(runs["t"][np.flatnonzero((runs["t"] >= 0.0) & (mean > 0.5 * 1.875 * REACH / REACH_TIME))[0]])
 
 
-def test_default_imm_picks_a_fast_reach_up_sooner_without_more_standing_noise():
-    single, imm = _reach_runs(TrackerConfig(manoeuvre_noise=None)), _reach_runs(TrackerConfig())
-    assert _standing_speed(imm) == pytest.approx(_standing_speed(single), rel=0.1)
+def test_default_imm_stills_a_standing_person_and_picks_a_fast_reach_up_sooner():
+    """Against one filter of q = 1: a standing person's velocity noise below half, a fast reach's
+    seed-averaged lag 20 ms shorter or more, the hand predicted during it no worse."""
+    single, imm = _reach_runs(SINGLE), _reach_runs(TrackerConfig())
+    assert _standing_speed(imm) < 0.5 * _standing_speed(single)
     assert _pickup(imm) <= _pickup(single) - 0.02
-    # Every run sees the reach as a manoeuvre (its start and its stop), the standing person not.
     reach = (imm["t"] >= 0.0) & (imm["t"] <= REACH_TIME + 0.3)
+    error = lambda runs: rms(runs["hand"][:, reach] - runs["truth"][:, reach])
+    assert error(imm) <= error(single)
+    # Every run sees the reach as a manoeuvre (its start and its stop), the standing person not.
     assert np.all(imm["manoeuvre"][:, reach].max(axis=1) > 0.8)
     assert np.median(imm["manoeuvre"][:, imm["t"] < -0.1]) < 0.05
 
 
-def test_imm_with_a_low_steady_noise_stills_a_standing_person():
-    """A steady q of 0.05: a standing person's velocity noise below half the one filter's of q = 1,
-    the hand predicted during the fast reach no worse."""
-    single, imm = _reach_runs(TrackerConfig(manoeuvre_noise=None)), _reach_runs(IMM)
-    assert _standing_speed(imm) < 0.5 * _standing_speed(single)
-    reach = (single["t"] >= 0.0) & (single["t"] <= REACH_TIME + 0.3)
-    error = lambda runs: rms(runs["hand"][:, reach] - runs["truth"][:, reach])
-    assert error(imm) <= error(single)
+def test_the_manoeuvre_model_is_what_picks_the_reach_up():
+    """The steady model alone (q = 0.05, no manoeuvre model) is as quiet but lags the fast reach."""
+    steady, imm = _reach_runs(TrackerConfig(manoeuvre_noise=None)), _reach_runs(TrackerConfig())
+    assert _standing_speed(imm) == pytest.approx(_standing_speed(steady), rel=0.15)
+    assert _pickup(imm) <= _pickup(steady) - 0.03
 
 
 # --- the stream simulator -----------------------------------------------------------------------

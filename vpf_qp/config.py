@@ -114,6 +114,15 @@ class PlannerConfig:
       suite's 400 scenarios (docs/safety_results.md): 5 s keeps its collisions and breaches
       (13 and 22 in 336 survivable, against 15 and 22 with no horizon) and the paper's scenario
       arrives; 2 s gives 19 and 33. A horizon above 7 s would lose ``human_arm`` again.
+    * ``yield_uncertainty`` -- m/s: the standard deviation of a moving obstacle's tracked closing
+      speed. The yield term (and its horizon test) then uses the expected positive part of the
+      closing speed under that error (:func:`~vpf_qp.fields.expected_closing_speed`) instead of
+      the tracked speed: a stated margin against a person standing near the arm, who may set
+      off, that does not jitter with the tracker's noise. Only the planner's own tracked arm gets
+      it: obstacles passed to ``step`` keep their given velocities. 0.3 m/s, about the velocity
+      noise of a one-model tracker of q = 10, whose margin it replaces: on 400 safety-suite
+      scenarios, with the default quiet tracker, breaches went from 10 to 4 with the arrivals
+      unchanged (docs/safety.md, "Two models"). 0: the tracked speed as is.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -180,6 +189,7 @@ class PlannerConfig:
     w_repulsion: float = 1.0
     w_yield: float = 1.0
     yield_horizon: float = 5.0
+    yield_uncertainty: float = 0.3
     w_damping: float = 1e-4
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
@@ -209,7 +219,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

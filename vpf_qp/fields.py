@@ -53,6 +53,7 @@ from typing import Literal
 import numba
 import numpy as np
 import pinocchio as pin
+from scipy import special
 
 from .config import PlannerConfig
 
@@ -442,6 +443,26 @@ def _combine(distance, normal, point_link, improved, d_s, d_f, beta, v_rep_max, 
         capsule[n], obstacle[n], out_distance[n], out_speed[n] = k, m, nearest[k], speed
         n += 1
     return capsule, point, out_velocity, out_distance, obstacle, out_speed
+
+
+def expected_closing_speed(approach: np.ndarray, uncertainty: np.ndarray | float) -> np.ndarray:
+    """The expected positive part of a closing speed known to within a Gaussian error (m/s).
+
+    ``approach`` (m,) tracked closing speeds ``n^T v_obs`` (m/s, positive towards the arm);
+    ``uncertainty`` (m,) or scalar, their standard deviations (m/s, >= 0). Returns
+    ``E[max(0, a + s e)] = a Phi(a / s) + s phi(a / s)`` for ``e ~ N(0, 1)``, and ``max(a, 0)``
+    where ``s`` is 0: what the yield term would ask on average of a tracker whose velocity errs
+    by ``s``, without its jitter. At ``a = 0`` it is ``s / sqrt(2 pi)``; it tends to ``a`` as
+    ``a / s`` grows and to 0 as ``-a / s`` does.
+    """
+    approach = np.asarray(approach, dtype=float)
+    sigma = np.broadcast_to(np.asarray(uncertainty, dtype=float), approach.shape)
+    out = np.maximum(approach, 0.0)
+    spread = sigma > 0.0
+    if spread.any():
+        z = approach[spread] / sigma[spread]
+        out[spread] = approach[spread] * special.ndtr(z) + sigma[spread] * np.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+    return out
 
 
 def yield_pairs(

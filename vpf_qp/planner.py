@@ -289,7 +289,7 @@ class Planner:
         q = as_finite_array("q", q, (robot.nv,))
         dt = _check_dt(dt)
         goal = self._goal(goal)
-        tracker_age, stale = None, False
+        tracker_age, stale, arm = None, False, None
         if self.tracker is not None:
             now = _check_now(now)
             tracker_age, stale = self.tracker.age(now), self.tracker.is_stale(now)
@@ -297,6 +297,10 @@ class Planner:
             if arm is not None:
                 obstacles = [*_obstacle_list(obstacles), arm]
         obstacle_set = pack_obstacles(obstacles)
+        # The tracked arm's rows (the last ones): their velocities are estimates (yield_uncertainty).
+        self._tracked = np.zeros(len(obstacle_set), dtype=bool)
+        if arm is not None:
+            self._tracked[-len(arm):] = True
 
         robot.update(q, check=False)
         pose = robot.ee_placement()
@@ -474,11 +478,14 @@ class Planner:
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         if config.w_yield > 0.0 and pair_distance.size:
+            closing = pairs.approach
+            if config.yield_uncertainty > 0.0:  # the tracked arm's speeds only: the others' are given
+                closing = fields.expected_closing_speed(closing, config.yield_uncertainty * self._tracked[pairs.obstacles])
             yielding = fields.yield_pairs(
-                pairs.obstacles, pair_distance, pairs.approach, config.predictive_reach, config.d_safe, config.yield_horizon
+                pairs.obstacles, pair_distance, closing, config.predictive_reach, config.d_safe, config.yield_horizon
             )
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
-                terms.append(tasks.repulsion(pairs.rate[yielding], pairs.approach[yielding], config.w_yield))
+                terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()

@@ -55,20 +55,22 @@ class TrackerConfig:
       of a hand accelerating at 10 m/s^2 errs by 5 cm after 0.1 s and 20 cm after 0.2 s).
     * ``measurement_noise`` (m, 0.015) -- standard deviation of each coordinate of a joint
       measurement: the 1-2 cm jitter of a Kinect v2 skeleton at 1-3 m.
-    * ``acceleration_noise`` (m^2/s^3, 1.0) -- spectral density q of the white-noise
-      acceleration driving each coordinate: the velocity random walk grows as sqrt(q dt), 1 m/s
-      over 1 s. Tuned on :class:`SkeletonStream` (30 Hz, 1.5 cm, 50-100 ms): it gives the
-      smallest error of the arm predicted over the latency for a 0.4 s reach peaking at 2.3 m/s,
-      and is within 20 % of the best for constant-velocity motion (where smaller q is better).
-      Larger q follows a starting or stopping hand sooner but passes more noise to the velocity.
-      With ``manoeuvre_noise`` it is the q of the *steady* model.
+    * ``acceleration_noise`` (m^2/s^3, 0.05) -- spectral density q of the white-noise
+      acceleration driving each coordinate (the velocity random walk grows as sqrt(q dt)); with
+      ``manoeuvre_noise``, the q of the *steady* model. 0.05 stills a standing person's tracked
+      velocity to about 0.08 m/s (0.2 m/s with q = 1, 0.5 m/s with q = 10), so that the
+      planner's yield term no longer reacts to the jitter; the margin the jitter gave is the
+      planner's ``yield_uncertainty`` now (docs/safety.md). Alone (``manoeuvre_noise=None``),
+      1.0 was the tuned value: the smallest error of the arm predicted over the latency for a
+      0.4 s reach peaking at 2.3 m/s on :class:`SkeletonStream`.
     * ``manoeuvre_noise`` (m^2/s^3, 30.0) -- the q of a second, *manoeuvre* model: the filter is
       an interacting multiple model (IMM) of a steady person (``acceleration_noise``) and one
       who starts or stops a reach (this q), mixed by their probabilities every frame. The
       steady model keeps a standing person's jitter as low as one filter of its q would, and the
       manoeuvre model takes over within a few frames of a hand accelerating: a fast reach is
-      picked up about 30 ms sooner (``benchmarks/tracker.py``, docs/safety.md). None: one
-      constant-velocity filter of ``acceleration_noise``.
+      picked up 40 ms sooner than by one filter of q = 1, a slow one 70 ms later
+      (``benchmarks/tracker.py``, docs/safety.md). None: one constant-velocity filter of
+      ``acceleration_noise``.
     * ``manoeuvre_rate``, ``settle_rate`` (1/s, 1.0 and 2.0) -- rates of the Markov chain between
       the models: steady -> manoeuvre and back. 1/rate is the mean time in a mode (a reach lasts
       about 0.5 s); the transition probabilities over a frame interval dt are the chain's exact
@@ -82,7 +84,7 @@ class TrackerConfig:
     timeout: float = 0.2
     max_prediction: float = 0.2
     measurement_noise: float = 0.015
-    acceleration_noise: float = 1.0
+    acceleration_noise: float = 0.05
     initial_speed: float = 2.0
     radii: tuple[float, float, float] | None = None
     manoeuvre_noise: float | None = 30.0
