@@ -235,6 +235,30 @@ def test_velocity_of_a_glitch_is_capped_so_the_arm_stays_valid():
     assert speeds.max() == pytest.approx(MAX_SPEED)
 
 
+def test_a_prediction_that_would_tear_the_arm_apart_is_shortened_to_a_valid_arm():
+    """Shoulder and hand jump apart between two frames 10 ms apart (an outlier read as a
+    manoeuvre): extrapolated 0.2 s the upper arm would be far longer than MAX_ARM_SEGMENT. The
+    prediction stops where the longest segment reaches it, and says so in ``shortened``."""
+    from vpf_qp.geometry import MAX_ARM_SEGMENT
+
+    tracker = SkeletonTracker()
+    tracker.update(0.0, frame())
+    assert tracker.arm(0.1).shoulder is not None and tracker.shortened == 0
+    tracker.update(0.01, frame(shoulder=SHOULDER + [-0.3, 0.0, 0.3], elbow=ELBOW + [0.1, 0.0, 0.0]))
+    free = tracker.arm(0.01, predict=False)
+    v = free.velocities
+    assert np.linalg.norm((free.elbow + 0.2 * v[1]) - (free.shoulder + 0.2 * v[0])) > MAX_ARM_SEGMENT
+    arm = tracker.arm(0.01 + 0.2)
+    joints = np.array([arm.shoulder, arm.elbow, arm.wrist, arm.hand])
+    lengths = np.linalg.norm(np.diff(joints, axis=0), axis=1)
+    assert lengths.max() == pytest.approx(MAX_ARM_SEGMENT, abs=1e-9)
+    assert tracker.shortened == 1
+    # Along the velocities, as far as the segments allow.
+    horizon = (arm.shoulder - free.shoulder) @ v[0] / (v[0] @ v[0])
+    assert 0.0 < horizon < 0.2
+    np.testing.assert_allclose(joints, np.array([free.shoulder, free.elbow, free.wrist, free.hand]) + horizon * v, atol=1e-12)
+
+
 def test_reset_forgets_the_frames():
     tracker = SkeletonTracker()
     tracker.update(1.0, frame())
@@ -269,7 +293,7 @@ def test_imm_config_is_validated_and_lists_its_models():
         with pytest.raises(ConfigError, match=next(iter(bad))):
             TrackerConfig(**bad)
     assert SkeletonTracker(TrackerConfig(manoeuvre_noise=None)).manoeuvre_probability == 0.0
-    assert SkeletonTracker().manoeuvre_probability == pytest.approx(1 / 3)  # the chain's 1/s : 2/s  # the chain's 1/s : 2/s
+    assert SkeletonTracker().manoeuvre_probability == pytest.approx(1 / 3)  # the chain's 1/s : 2/s
 
 
 def test_imm_of_two_equal_models_is_the_single_filter():
@@ -285,6 +309,68 @@ def test_imm_of_two_equal_models_is_the_single_filter():
         np.testing.assert_allclose([getattr(b, j) for j in ARM_JOINTS], [getattr(a, j) for j in ARM_JOINTS], atol=1e-12)
         np.testing.assert_allclose(b.velocities, a.velocities, atol=1e-10)
         assert twin.manoeuvre_probability == pytest.approx(0.5 / 3.5, abs=1e-12)
+
+
+def _textbook_imm(config: TrackerConfig, frames) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The IMM written out as in Bar-Shalom, Li and Kirubarajan (2001, 11.6.6), one joint and one
+    model at a time with explicit 2x2 matrices; one mode for the arm, the spread averaged over
+    the coordinates. Per frame: the combined positions (4, 3), velocities (4, 3) and the
+    manoeuvre probability."""
+    q, r2 = config.process_noises, config.measurement_noise**2
+    up, down = config.manoeuvre_rate, config.settle_rate
+    mu = np.array([down, up]) / (up + down)
+    x = P = t_prev = None
+    out = []
+    for t, Z in frames:
+        if x is None:
+            x = [[np.vstack([Z[n], np.zeros(3)]) for n in range(4)] for _ in range(2)]
+            P = [[np.diag([r2, config.initial_speed**2]) for _ in range(4)] for _ in range(2)]
+        else:
+            dt = t - t_prev
+            moved = (1.0 - math.exp(-(up + down) * dt)) / (up + down)
+            Pi = np.array([[1 - up * moved, up * moved], [down * moved, 1 - down * moved]])
+            c = Pi.T @ mu
+            W = Pi * mu[:, None] / c[None, :]
+            x0 = [[sum(W[i, j] * x[i][n] for i in range(2)) for n in range(4)] for j in range(2)]
+            P0 = [[sum(W[i, j] * (P[i][n] + (x[i][n] - x0[j][n]) @ (x[i][n] - x0[j][n]).T / 3) for i in range(2))
+                   for n in range(4)] for j in range(2)]
+            F = np.array([[1.0, dt], [0.0, 1.0]])
+            log_l = np.zeros(2)
+            for j in range(2):
+                Q = q[j] * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+                for n in range(4):
+                    xj, Pj = F @ x0[j][n], F @ P0[j][n] @ F.T + Q
+                    S = Pj[0, 0] + r2
+                    K = Pj[:, 0] / S
+                    innovation = Z[n] - xj[0]
+                    x[j][n], P[j][n] = xj + np.outer(K, innovation), Pj - np.outer(K, Pj[0])
+                    log_l[j] += -0.5 * innovation @ innovation / S - 1.5 * math.log(2 * math.pi * S)
+            mu = c * np.exp(log_l - log_l.max())
+            mu /= mu.sum()
+        t_prev = t
+        positions = sum(mu[j] * np.array([x[j][n][0] for n in range(4)]) for j in range(2))
+        velocities = sum(mu[j] * np.array([x[j][n][1] for n in range(4)]) for j in range(2))
+        out.append((positions, velocities, mu[1]))
+    return out
+
+
+def test_imm_matches_the_textbook_equations_over_a_noisy_reach():
+    """Two models that differ (the default q), frames at irregular intervals through a reach:
+    mixing, spread, predict, correct and Bayes' rule as the textbook writes them."""
+    config = TrackerConfig()
+    stream = SkeletonStream(REACHING_ARM, seed=3, noise=NOISE, dropout=0.2, mean_burst=2.0)
+    frames = [(f.capture, np.array([f.joints[j] for j in ARM_JOINTS])) for f in sorted(
+        stream.frames(ONSET - 0.5, ONSET + 1.0), key=lambda f: f.capture)]
+    tracker = SkeletonTracker(config)
+    seen = []
+    for (t, Z), (positions, velocities, manoeuvre) in zip(frames, _textbook_imm(config, frames)):
+        assert tracker.update(t, dict(zip(ARM_JOINTS, Z)))
+        arm = tracker.arm(t, predict=False)
+        np.testing.assert_allclose([getattr(arm, j) for j in ARM_JOINTS], positions, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(arm.velocities, velocities, rtol=0, atol=1e-10)
+        assert tracker.manoeuvre_probability == pytest.approx(manoeuvre, abs=1e-10)
+        seen.append(manoeuvre)
+    assert min(seen) < 0.05 and max(seen) > 0.95  # both models carried the estimate at some point
 
 
 def test_imm_model_transition_is_the_exact_markov_chain():

@@ -113,6 +113,12 @@ class TrackerConfig:
         return q if self.manoeuvre_noise is None else q + (self.manoeuvre_noise,)
 
 
+def _longest_segment_squared(joints: np.ndarray) -> float:
+    """The squared length (m^2) of the longest segment between consecutive rows of ``joints``."""
+    d = np.diff(joints, axis=0)
+    return float(np.einsum("ij,ij->i", d, d).max())
+
+
 class SkeletonTracker:
     """Per-joint constant-velocity Kalman filters over a skeleton stream, one model or an
     interacting multiple model (IMM) of a steady and a manoeuvring person.
@@ -152,8 +158,11 @@ class SkeletonTracker:
         self._velocity = np.zeros((n, 3))
         self._seen = np.zeros(n, dtype=bool)
         self._measured_at = np.full(n, -math.inf)  # capture time of each joint's last measurement
+        self._measured = np.zeros((n, 3))  # each joint's newest measured position
         #: Frames ignored because they were not newer than the newest accepted one.
         self.ignored = 0
+        #: Arms whose prediction was shortened to keep the segments valid (:meth:`arm`).
+        self.shortened = 0
 
     @property
     def timestamp(self) -> float | None:
@@ -208,6 +217,7 @@ class SkeletonTracker:
         self._P[:, new] = np.diag([self._r2, self.config.initial_speed**2])
         self._seen |= measured
         self._measured_at[measured] = t
+        self._measured[measured] = Z[measured]
         # The models' mean, as the steady model's estimate plus the weighted offsets of the others:
         # exact where they agree (a joint's first frame).
         self._position = self._p[0] + np.einsum("m,mnd->nd", self._mode[1:], self._p[1:] - self._p[0])
@@ -313,7 +323,27 @@ class SkeletonTracker:
         if speed.max() > MAX_SPEED:
             v = v * np.minimum(1.0, MAX_SPEED / np.maximum(speed, MAX_SPEED))[:, None]
         p = self._position[rows] + horizon * v
+        if _longest_segment_squared(p) > MAX_ARM_SEGMENT**2:
+            p = self._within_segments(rows, v, horizon)
         return HumanArm(p[0], p[1], p[2], p[3], velocities=v, radii=self.config.radii)
+
+    def _within_segments(self, rows: list[int], v: np.ndarray, horizon: float) -> np.ndarray:
+        """The arm predicted over the longest horizon up to ``horizon`` that keeps every segment
+        within :data:`~vpf_qp.geometry.MAX_ARM_SEGMENT`, or the newest frame's measured joints
+        when not even the filtered state does. Joints extrapolated apart (an outlier frame read
+        as a manoeuvre) would otherwise make an arm that :class:`HumanArm` refuses; counted in
+        :attr:`shortened`."""
+        self.shortened += 1
+        p0 = self._position[rows]
+        d, w = np.diff(p0, axis=0), np.diff(v, axis=0)
+        a, b, c = np.einsum("ij,ij->i", w, w), 2.0 * np.einsum("ij,ij->i", d, w), np.einsum("ij,ij->i", d, d)
+        c = c - MAX_ARM_SEGMENT**2
+        if c.max() > 0.0:
+            return self._measured[rows].copy()
+        # |d + h w| = MAX at the positive root of a h^2 + b h + c (c <= 0); no root where a = 0.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            roots = np.where(a > 0.0, (-b + np.sqrt(b * b - 4.0 * a * c)) / (2.0 * a), np.inf)
+        return p0 + min(horizon, float(roots.min())) * v
 
 
 @dataclass(frozen=True)
