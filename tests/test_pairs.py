@@ -40,9 +40,10 @@ def test_pairs_follow_the_rule_and_their_rates_are_the_distance_derivatives(name
         robot.update(q)
         obstacles = random_obstacles(rng, robot, int(rng.integers(1, 6)))
         distances = capsule_distances(*robot.capsule_segments(), obstacles)
-        pairs, workspace = gather(robot, distances, obstacles, REACH, MOVING_REACH, workspace)
+        tracked = rng.uniform(size=len(obstacles)) < 0.3  # estimated velocities: moving even when 0
+        pairs, workspace = gather(robot, distances, obstacles, REACH, MOVING_REACH, workspace, tracked)
 
-        moving = np.any(obstacles.velocity_a != 0, axis=1) | np.any(obstacles.velocity_b != 0, axis=1)
+        moving = np.any(obstacles.velocity_a != 0, axis=1) | np.any(obstacles.velocity_b != 0, axis=1) | tracked
         within = (distances.distance < REACH) | ((distances.distance < MOVING_REACH) & moving[None, :])
         links, obs = np.nonzero(within)
         assert pairs.links.tolist() == links.tolist() and pairs.obstacles.tolist() == obs.tolist()

@@ -88,32 +88,35 @@ def test_separation_monitoring_slows_the_task_and_stops_it_when_a_person_is_too_
 
 
 def test_yield_uncertainty_keeps_the_arm_back_from_a_tracked_person_standing_near_it(robot):
-    """A person standing still 0.30 m from the arm, outside d_influence, tracked without noise (a
-    filtered velocity of exactly 0): with ``yield_uncertainty`` the arm backs off at the expected
-    positive part of a closing speed that errs by that much; without it, or for the same arm
-    passed as an obstacle with known velocities, it holds its pose."""
+    """A person standing still 0.30 m from the arm, outside d_influence, tracked without noise:
+    with ``yield_uncertainty`` the arm backs off at the expected positive part of a closing
+    speed that errs by that much, also when the filtered velocity is exactly 0 (one model);
+    without it, it holds its pose. A static sphere passed before the tracked arm, and the same
+    arm passed as an obstacle with given velocities, get no margin."""
     from vpf_qp.config import PlannerConfig
 
     person = _arm_joints(np.zeros(3))
+    sphere = vpf_qp.Sphere([0.0, 0.5, 0.3], 0.05)  # static, 0.2-0.8 m from the arm
 
-    def run(uncertainty: float, tracked: bool, steps: int = 100) -> tuple[float, float]:
-        config = PlannerConfig(yield_uncertainty=uncertainty)
-        tracker = SkeletonTracker() if tracked else None
-        planner = vpf_qp.Planner(robot, config, tracker=tracker)
-        obstacles = [] if tracked else [vpf_qp.HumanArm(**person)]
+    def run(uncertainty: float, tracker: SkeletonTracker | None, obstacles, steps: int = 100) -> list[float]:
+        planner = vpf_qp.Planner(robot, PlannerConfig(yield_uncertainty=uncertainty), tracker=tracker)
         q, distances = robot.q_home.copy(), []
         for k in range(steps):
             t = k * DT
-            if tracked and k % 3 == 0:
+            if tracker is not None and k % 3 == 0:
                 tracker.update(t, person)
-            step = planner.step(q, robot.q_home, obstacles, DT, now=t if tracked else None)
+            step = planner.step(q, robot.q_home, obstacles, DT, now=t if tracker is not None else None)
             assert np.all(np.isfinite(step.dq))
             distances.append(step.info.min_distance)
             q = robot.integrate(q, step.dq, DT)
-        return distances[0], distances[-1]
+        return distances
 
-    start, held = run(0.0, tracked=True)
-    assert PlannerConfig().d_influence < start < 0.35
-    assert held == pytest.approx(start, abs=1e-6)
-    assert run(0.3, tracked=False)[1] == pytest.approx(start, abs=1e-6)
-    assert run(0.3, tracked=True)[1] > start + 0.02
+    held = run(0.0, SkeletonTracker(), [sphere])
+    assert PlannerConfig().d_influence < held[0] < 0.35
+    assert held[-1] == pytest.approx(held[0], abs=1e-6)
+    for tracker in (SkeletonTracker(), SkeletonTracker(TrackerConfig(manoeuvre_noise=None))):
+        assert run(0.3, tracker, [sphere])[-1] > held[0] + 0.02
+    # Given velocities: a slow sideways drift, so that the arm's pairs are gathered out to
+    # predictive_reach; the margin leaves them as they were.
+    drifting = vpf_qp.HumanArm(**person, velocities=np.tile([0.0, 0.0, 0.01], (4, 1)))
+    assert run(0.3, None, [sphere, drifting]) == run(0.0, None, [sphere, drifting])

@@ -120,7 +120,8 @@ class PlannerConfig:
       the tracked speed: a stated margin against a person standing near the arm, who may set
       off, that does not jitter with the tracker's noise. Only the planner's own tracked arm gets
       it: obstacles passed to ``step`` keep their given velocities. 0.3 m/s, about the velocity
-      noise of a one-model tracker of q = 10, whose margin it replaces: on 400 safety-suite
+      noise per coordinate of a one-model tracker of q = 10 (0.13 m/s for q = 1), the margin
+      that filter's jitter gave: on 400 safety-suite
       scenarios, with the default quiet tracker, breaches went from 10 to 4 with the arrivals
       unchanged (docs/safety.md, "Two models"). 0: the tracked speed as is.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step

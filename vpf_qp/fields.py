@@ -457,7 +457,7 @@ def expected_closing_speed(approach: np.ndarray, uncertainty: np.ndarray | float
     """
     approach = np.asarray(approach, dtype=float)
     sigma = np.broadcast_to(np.asarray(uncertainty, dtype=float), approach.shape)
-    out = np.maximum(approach, 0.0)
+    out = np.maximum(approach, 0.0, out=np.empty_like(approach))
     spread = sigma > 0.0
     if spread.any():
         z = approach[spread] / sigma[spread]

@@ -74,11 +74,13 @@ class PairWorkspace:
 
 def gather(
     robot, distances: Distances, obstacles: ObstacleSet, reach: float, moving_reach: float,
-    workspace: PairWorkspace | None = None,
+    workspace: PairWorkspace | None = None, tracked: np.ndarray | None = None,
 ) -> tuple[Pairs, PairWorkspace]:
     """The pairs closer than ``reach`` (m), and those closer than ``moving_reach`` (m) whose
     obstacle moves (a person closes a gap at up to 2 m/s, a static obstacle only by the arm's
-    own motion), in (link, obstacle) order.
+    own motion), in (link, obstacle) order. ``tracked`` (M,) bool, optional: the obstacle rows
+    whose velocities are estimates (a tracked person), which count as moving even when their
+    velocity reads 0.
 
     ``robot`` is a :class:`vpf_qp.robots.Robot` after ``update``; ``distances`` its capsules'
     distances to ``obstacles``. Returns the pairs and the workspace they live in (a new one
@@ -89,9 +91,11 @@ def gather(
         workspace = PairWorkspace(k, m, robot.nv)
     cross, linear, support = robot.point_jacobian_tables()
     ws = workspace
+    if tracked is None:
+        tracked = np.zeros(m, dtype=bool)
     count = _gather(
         distances.distance, distances.t_obstacle, distances.normal, distances.point_link,
-        obstacles.velocity_a, obstacles.velocity_b, reach, moving_reach, cross, linear, support,
+        obstacles.velocity_a, obstacles.velocity_b, tracked, reach, moving_reach, cross, linear, support,
         ws.index, ws.table, ws.links, ws.obstacles, ws.distance, ws.jacobian, ws.rate, ws.approach,
     )
     pairs = Pairs(
@@ -104,7 +108,7 @@ def gather(
 
 @numba.njit(cache=True, nogil=True)
 def _gather(
-    distance, t_obstacle, normal, point_link, velocity_a, velocity_b, reach, moving_reach,
+    distance, t_obstacle, normal, point_link, velocity_a, velocity_b, tracked, reach, moving_reach,
     cross, linear, support, index, table, links, obstacles, pair_distance, jacobian, rate, approach,
 ) -> int:
     """Fill the first ``count`` pair rows, ``index`` and ``table``; returns ``count``.
@@ -115,7 +119,7 @@ def _gather(
     nv = rate.shape[1]
     moving = np.empty(distance.shape[1], dtype=np.bool_)
     for m in range(distance.shape[1]):
-        moving[m] = False
+        moving[m] = tracked[m]
         for i in range(3):
             moving[m] |= velocity_a[m, i] != 0.0 or velocity_b[m, i] != 0.0
     count = 0

@@ -241,6 +241,7 @@ class Planner:
         self._monitor = OscillationMonitor(self.config)
         self._distances = None  # capsule_distances workspace
         self._pair_workspace = None  # gather_pairs workspace
+        self._tracked = np.zeros(0, dtype=bool)  # per obstacle row of the step: the tracker's arm
         # The step's QP and the look-ahead's predicted ones live in separate workspaces, so
         # that the look-ahead never overwrites the step's problem.
         self._qp_workspace = qp.Workspace(nv)
@@ -448,7 +449,8 @@ class Planner:
         config = self.config
         moving_reach = config.predictive_reach if self.distance_limit.predictive else -math.inf
         pairs, self._pair_workspace = gather_pairs(
-            self.robot, distances, obstacle_set, max(config.d_influence, config.d_f), moving_reach, self._pair_workspace
+            self.robot, distances, obstacle_set, max(config.d_influence, config.d_f), moving_reach, self._pair_workspace,
+            self._tracked,
         )
         return pairs
 
