@@ -481,7 +481,7 @@ class Planner:
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
-            if config.yield_uncertainty > 0.0:  # the tracked arm's speeds only: the others' are given
+            if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
                 closing = fields.expected_closing_speed(closing, config.yield_uncertainty * self._tracked[pairs.obstacles])
             yielding = fields.yield_pairs(
                 pairs.obstacles, pair_distance, closing, config.predictive_reach, config.d_safe, config.yield_horizon

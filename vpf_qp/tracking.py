@@ -225,10 +225,8 @@ class SkeletonTracker:
         return True
 
     def _transition(self, dt: float) -> np.ndarray:
-        """(m, m) probabilities of being in model j ``dt`` seconds after model i: the exact
-        two-state Markov chain of ``manoeuvre_rate`` and ``settle_rate``."""
-        if len(self._q) == 1:
-            return np.ones((1, 1))
+        """(2, 2) probabilities of being in model j ``dt`` seconds after model i: the exact
+        two-state Markov chain of ``manoeuvre_rate`` and ``settle_rate`` (two models only)."""
         up, down = self.config.manoeuvre_rate, self.config.settle_rate
         moved = -math.expm1(-(up + down) * dt) / (up + down)
         return np.array([[1.0 - up * moved, up * moved], [down * moved, 1.0 - down * moved]])
@@ -254,7 +252,8 @@ class SkeletonTracker:
         v = np.einsum("ij,ind->jnd", weight, self._v)
         dp = self._p[:, None] - p[None]  # (from, to, n, 3)
         dv = self._v[:, None] - v[None]
-        spread = np.stack([(dp * dp).mean(-1), (dp * dv).mean(-1), (dp * dv).mean(-1), (dv * dv).mean(-1)], -1)
+        cross = (dp * dv).mean(-1)
+        spread = np.stack([(dp * dp).mean(-1), cross, cross, (dv * dv).mean(-1)], -1)
         spread = spread.reshape(*spread.shape[:-1], 2, 2)  # (from, to, n, 2, 2)
         self._P = np.einsum("ij,ijnab->jnab", weight, self._P[:, None] + spread)
         self._p, self._v, self._mode = p, v, predicted
@@ -273,8 +272,8 @@ class SkeletonTracker:
     def _correct(self, Z: np.ndarray, rows: np.ndarray) -> None:
         """Kalman update of the joints ``rows`` (bool mask) with position measurements ``Z``
         (H = [1 0]) in every model, and Bayes' rule on the model probabilities with each
-        model's innovation likelihood over the measured joints. Computed on every joint with the other joints' gain
-        zeroed: cheaper than indexing tiny arrays."""
+        model's innovation likelihood over the measured joints. Computed on every joint with the
+        other joints' gain zeroed: cheaper than indexing tiny arrays."""
         P = self._P
         S = P[..., 0, 0] + self._r2  # (m, n) innovation variance per coordinate
         gain = P[..., :, 0] * (rows / S)[..., None]  # (m, n, 2): position, velocity
