@@ -259,6 +259,34 @@ def test_a_prediction_that_would_tear_the_arm_apart_is_shortened_to_a_valid_arm(
     np.testing.assert_allclose(joints, np.array([free.shoulder, free.elbow, free.wrist, free.hand]) + horizon * v, atol=1e-12)
 
 
+def test_tracked_arm_is_the_arm_the_checked_constructor_builds():
+    """arm() skips HumanArm's checks (its state satisfies them): every field, capsule and packed
+    row equals the checked arm's, read-only, over a stream with the tip coming and going, dropouts
+    and shortened predictions; an arm predicted beyond MAX_POSITION still gets the checked
+    constructor's error, naming the joint."""
+    from vpf_qp.geometry import MAX_POSITION, pack_obstacles
+
+    stream = SkeletonStream(rigid(tip=True), seed=4, noise=NOISE, dropout=0.2, mean_burst=2.0)
+    tracker = SkeletonTracker(TrackerConfig(radii=(0.08, 0.065, 0.045)))
+    for f in stream.frames(0.0, 2.0):
+        tracker.update(f.capture, dict(f.joints) if f.capture < 1.0 else {j: f.joints[j] for j in ARM_JOINTS})
+        arm = tracker.arm(f.delivery + 0.05)
+        checked = HumanArm(arm.shoulder, arm.elbow, arm.wrist, arm.hand, velocities=arm.velocities, radii=arm.radii)
+        for name in (*ARM_JOINTS, "velocities", "radii"):
+            np.testing.assert_array_equal(getattr(arm, name), getattr(checked, name))
+            assert not getattr(arm, name).flags.writeable
+        np.testing.assert_array_equal(pack_obstacles([arm]).a, pack_obstacles([checked]).a)
+        np.testing.assert_array_equal(arm._packed, checked._packed)
+        for mine, theirs in zip(arm.capsules, checked.capsules, strict=True):
+            for name in ("a", "b", "radius", "velocity"):
+                np.testing.assert_array_equal(getattr(mine, name), getattr(theirs, name))
+    far = SkeletonTracker()
+    far.update(0.0, frame(np.array([MAX_POSITION - 0.5, 0.0, 0.0])))
+    far.update(0.1, frame(np.array([MAX_POSITION - 0.3, 0.0, 0.0])))  # 2 m/s away from the base
+    with pytest.raises(InputError, match=r"shoulder: .* more than 100.0 m from the base"):
+        far.arm(0.3)
+
+
 def test_reset_forgets_the_frames():
     tracker = SkeletonTracker()
     tracker.update(1.0, frame())

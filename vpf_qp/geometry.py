@@ -263,12 +263,8 @@ class HumanArm:
 
     def __post_init__(self) -> None:
         joints = _arm_joints([getattr(self, j) for j in ARM_JOINTS])
-        for j, p in zip(ARM_JOINTS, joints):
-            object.__setattr__(self, j, _frozen(p.copy()))
-        vel = None if self.velocities is None else _frozen(_arm_speeds_checked(_arm_velocities(self.velocities)))
-        radii = _frozen(_arm_radii(self.radii))
-        object.__setattr__(self, "velocities", vel)
-        object.__setattr__(self, "radii", radii)
+        vel = None if self.velocities is None else _arm_speeds_checked(_arm_velocities(self.velocities))
+        radii = _arm_radii(self.radii)
         lengths = np.sqrt(np.square(joints[1:] - joints[:-1]).sum(axis=1))
         if lengths.max() > MAX_ARM_SEGMENT:
             i = int(np.argmax(lengths > MAX_ARM_SEGMENT))
@@ -276,13 +272,31 @@ class HumanArm:
                 f"{ARM_JOINTS[i]}, {ARM_JOINTS[i + 1]}: the {ARM_SEGMENTS[i]} is {lengths[i]:.3g} m long, above "
                 f"{MAX_ARM_SEGMENT} m (positions not in metres?)"
             )
-        # Every capsule's data is checked above, once for the arm (a control loop builds a
-        # tracked arm every step), and the three ObstacleSet rows are filled in one go.
+        self._fill(joints, vel, radii)
+
+    @classmethod
+    def _from_checked(cls, joints: np.ndarray, velocities: np.ndarray, radii: np.ndarray) -> HumanArm:
+        """An arm from fresh arrays its caller guarantees as ``__post_init__`` would check them:
+        ``joints`` (4, 3) m within :data:`MAX_POSITION`, segments within
+        :data:`MAX_ARM_SEGMENT`; ``velocities`` (4, 3) m/s within :data:`MAX_SPEED`; ``radii``
+        (3,) m within (0, :data:`MAX_ARM_RADIUS`]. :class:`~vpf_qp.SkeletonTracker` builds one
+        every control step from its own state, which it has checked."""
+        arm = object.__new__(cls)
+        arm._fill(joints, velocities, radii)
+        return arm
+
+    def _fill(self, joints: np.ndarray, velocities: np.ndarray | None, radii: np.ndarray) -> None:
+        """Set the fields from checked arrays (taken over, frozen) and the three ObstacleSet rows
+        in one go, with capsules that view them: nothing is checked again per capsule."""
+        for j, p in zip(ARM_JOINTS, joints):
+            object.__setattr__(self, j, _frozen(p))
+        object.__setattr__(self, "velocities", None if velocities is None else _frozen(velocities))
+        object.__setattr__(self, "radii", _frozen(radii))
         packed = np.empty((len(ARM_SEGMENTS), 13))
         packed[:, 0:3], packed[:, 3:6], packed[:, 6] = joints[:-1], joints[1:], radii
-        packed[:, 7:10], packed[:, 10:13] = (0.0, 0.0) if vel is None else (vel[:-1], vel[1:])
-        capsules = tuple(Capsule._from_packed(packed[i : i + 1], vel is not None) for i in range(len(ARM_SEGMENTS)))
-        object.__setattr__(self, "capsules", capsules)
+        packed[:, 7:10], packed[:, 10:13] = (0.0, 0.0) if velocities is None else (velocities[:-1], velocities[1:])
+        moving = velocities is not None
+        object.__setattr__(self, "capsules", tuple(Capsule._from_packed(packed[i : i + 1], moving) for i in range(3)))
         object.__setattr__(self, "_packed", _frozen(packed))
 
     def __iter__(self) -> Iterator[Capsule]:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError, InputError
-from .geometry import ARM_JOINTS, MAX_ARM_RADIUS, MAX_ARM_SEGMENT, MAX_SPEED, HumanArm
+from .geometry import ARM_JOINTS, MAX_ARM_RADIUS, MAX_ARM_SEGMENT, MAX_POSITION, MAX_SPEED, HumanArm, _arm_radii
 from .validation import as_point, as_positive, as_time
 
 #: Joints a frame may carry, in state order; the first four are required in every frame.
@@ -144,6 +144,7 @@ class SkeletonTracker:
             raise InputError(f"config: expected a TrackerConfig, got {type(self.config).__name__}")
         self._r2 = self.config.measurement_noise**2
         self._q = np.array(self.config.process_noises)[:, None]  # (m, 1): broadcast over joints
+        self._radii = _arm_radii(self.config.radii)  # (3,) m, frozen by the first arm: every arm shares it
         self.reset()
 
     def reset(self) -> None:
@@ -324,7 +325,10 @@ class SkeletonTracker:
         p = self._position[rows] + horizon * v
         if _longest_segment_squared(p) > MAX_ARM_SEGMENT**2:
             p = self._within_segments(rows, v, horizon)
-        return HumanArm(p[0], p[1], p[2], p[3], velocities=v, radii=self.config.radii)
+        if np.abs(p).max() > MAX_POSITION:  # a person tracked 100 m away: the checked path names it
+            return HumanArm(p[0], p[1], p[2], p[3], velocities=v, radii=self._radii)
+        # Every other check HumanArm makes holds by construction: built every control step.
+        return HumanArm._from_checked(p, v, self._radii)
 
     def _within_segments(self, rows: list[int], v: np.ndarray, horizon: float) -> np.ndarray:
         """The arm predicted over the longest horizon up to ``horizon`` that keeps every segment
