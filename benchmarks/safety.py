@@ -617,13 +617,16 @@ class Run:
 
 @dataclass
 class Record:
-    """Time series of one run, for the figure: t, true distance, max |dq|, mode, tracker age."""
+    """Time series of one run: t, true distance, max |dq|, mode, tracker age (the figure), and
+    the loop's state at each tick before its step, (q, last command) (rad, rad/s): where a
+    reaction from that tick would start (``benchmarks/detection.py``)."""
 
     t: list = field(default_factory=list)
     distance: list = field(default_factory=list)
     speed: list = field(default_factory=list)
     mode: list = field(default_factory=list)
     age: list = field(default_factory=list)
+    state: list = field(default_factory=list)
 
 
 def make_planner(robot, method: str, retreat_derate: float | None = None) -> vpf_qp.Planner:
@@ -699,6 +702,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
             record.speed.append(float(np.max(np.abs(dq))))
             record.mode.append(info.mode)
             record.age.append(min(float(info.tracker_age), 1.0))
+            record.state.append((q.copy(), dq_prev.copy()))
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:

@@ -1,0 +1,59 @@
+"""benchmarks/detection.py: the detection time and the last tick with an escape, on a fast
+reach of the safety suite (mico2 seed 183: frames lost mid-reach, a breach at 9ba3a51)."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import detection  # noqa: E402
+import safety  # noqa: E402
+
+from vpf_qp.config import PlannerConfig  # noqa: E402
+from vpf_qp.robots import load_robot  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def reach():
+    """The case, its frames and the recorded states of the QP + SSM run on it."""
+    robot = load_robot("mico2")
+    case = safety.draw_case(robot, 183)
+    frames = case.stream().frames(0.0, case.duration)
+    record = safety.Record()
+    safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames, record=record, judge="none")
+    return robot, case, frames, record
+
+
+def _displacement(case, frame) -> float:
+    standing = case.joints(case.onset)
+    return max(np.linalg.norm(frame.joints[name] - standing[row]) for name, row in (("wrist", 2), ("hand", 3)))
+
+
+def test_detection_is_the_first_frame_past_the_threshold(reach):
+    _, case, frames, _ = reach
+    seen = detection.detected_at(case, frames)
+    assert safety.seen_at(case, frames) <= seen < case.human_end
+    after_onset = [f for f in frames if f.capture > case.onset]
+    first = min((f for f in after_onset if _displacement(case, f) > detection.DETECTION_SIGMAS * case.noise),
+                key=lambda f: f.delivery)
+    assert seen == first.delivery
+    assert all(_displacement(case, f) <= detection.DETECTION_SIGMAS * case.noise for f in after_onset if f.delivery < seen)
+    assert detection.detected_at(case, frames, sigmas=1e6) == math.inf  # a hand that never moves that far
+
+
+def test_the_last_escape_tick_has_an_escape_and_the_next_one_none(reach):
+    robot, case, frames, record = reach
+    d_safe = PlannerConfig().d_safe
+    causal = int(math.ceil(safety.seen_at(case, frames) / safety.DT - 1e-9))
+    last = detection.last_escape_tick(robot, case, record.state, causal, d_safe)
+    assert last is not None and last >= causal
+    last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+    escape = safety.find_escape(robot, case, *record.state[last], last, last_tick, d_safe)
+    assert escape is not None
+    assert safety.find_escape(robot, case, *record.state[last + 1], last + 1, last_tick, d_safe) is None
+    # The states are the loop's own: the first is the start at rest.
+    np.testing.assert_array_equal(record.state[0][0], case.q_start)
+    assert not record.state[0][1].any()
