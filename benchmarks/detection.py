@@ -12,10 +12,12 @@ breached although an escape was shown, and asks, along each run's own trajectory
   generous one: it knows the standing pose exactly. At 4 sigma, per joint and frame, noise alone
   crosses the threshold with probability P(chi2_3 > 16) = 1.1e-3. With two joints at 30 Hz that
   is a false alarm about every 15 s;
-* **last escape** (s): the latest tick from which :func:`safety.find_escape` still shows an escape
-  from the run's own state (doubling, then bisection, from the causal tick). The escape found is
-  a witness, checked at every tick. The search takes a lost tick to be lost at every later tick
-  too, so the time is what it found, not a proven bound.
+* **last escape** (s): the latest tick, before the run first went below ``d_safe``, from which
+  :func:`safety.find_escape` still shows an escape from the run's own state (doubling, then
+  bisection, from the causal tick). The escape found is a witness, checked at every tick. The
+  search takes a lost tick to be lost at every later tick too, so the time is what it found, not
+  a proven bound. Later ticks do not count: an escape from there would only keep ``d_safe`` after
+  the breach.
 
 A run whose last escape comes before its detection was lost before a detector could see the
 motion, along the trajectory this controller had taken by then. One whose last escape comes at
@@ -83,16 +85,17 @@ def detected_at(case: safety.Case, frames: list, sigmas: float = DETECTION_SIGMA
     return min(seen, default=math.inf)
 
 
-def last_escape_tick(robot, case: safety.Case, states: list, first: int, d_safe: float) -> int | None:
-    """The latest tick from ``first`` whose recorded state (q, last command) has an escape
-    (:func:`safety.find_escape`, horizon to the end of the case), by doubling then bisection;
-    None when ``first`` itself has none."""
+def last_escape_tick(robot, case: safety.Case, states: list, first: int, end: int, d_safe: float) -> int | None:
+    """The latest tick in [``first``, ``end``] whose recorded state (q, last command) has an
+    escape (:func:`safety.find_escape`, horizon to the end of the case), by doubling then
+    bisection; None when ``first`` itself has none. ``end``: the run's first tick below
+    ``d_safe``, or its last."""
     last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
 
     def escapes(tick: int) -> bool:
         return safety.find_escape(robot, case, *states[tick], tick, last_tick, d_safe) is not None
 
-    end = len(states) - 1
+    end = min(end, len(states) - 1)
     if first > end or not escapes(first):
         return None
     good, stride = first, 1
@@ -114,7 +117,9 @@ def analyse(task: tuple[str, int, str]) -> Detection:
     record = safety.Record()
     run = safety.run_case(robot, safety.make_planner(robot, method), case, method, frames=frames, record=record, judge="none")
     causal = int(math.ceil(safety.seen_at(case, frames) / safety.DT - 1e-9))
-    last = last_escape_tick(robot, case, record.state, causal, PlannerConfig().d_safe)
+    d_safe = PlannerConfig().d_safe
+    below = np.flatnonzero(np.asarray(record.distance) < d_safe)
+    last = last_escape_tick(robot, case, record.state, causal, int(below[0]) if below.size else len(record.state) - 1, d_safe)
     return Detection(
         robot=name, seed=seed, kind=case.kind, onset=case.onset, causal=causal * safety.DT,
         detected=detected_at(case, frames), last_escape=None if last is None else last * safety.DT,

@@ -45,11 +45,14 @@ def test_detection_is_the_first_frame_past_the_threshold(reach):
 
 
 def test_the_last_escape_tick_has_an_escape_and_the_next_one_none(reach):
+    """Searched up to the run's first tick below d_safe: a later state may have an escape again
+    (the person gone), which would only keep d_safe after the breach."""
     robot, case, frames, record = reach
     d_safe = PlannerConfig().d_safe
     causal = int(math.ceil(safety.seen_at(case, frames) / safety.DT - 1e-9))
-    last = detection.last_escape_tick(robot, case, record.state, causal, d_safe)
-    assert last is not None and last >= causal
+    below = int(np.flatnonzero(np.asarray(record.distance) < d_safe)[0])  # the run's first tick below d_safe
+    last = detection.last_escape_tick(robot, case, record.state, causal, below, d_safe)
+    assert last is not None and causal <= last < below
     last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
     escape = safety.find_escape(robot, case, *record.state[last], last, last_tick, d_safe)
     assert escape is not None
