@@ -296,7 +296,8 @@ class HumanArm:
         packed[:, 0:3], packed[:, 3:6], packed[:, 6] = joints[:-1], joints[1:], radii
         packed[:, 7:10], packed[:, 10:13] = (0.0, 0.0) if velocities is None else (velocities[:-1], velocities[1:])
         moving = velocities is not None
-        object.__setattr__(self, "capsules", tuple(Capsule._from_packed(packed[i : i + 1], moving) for i in range(3)))
+        capsules = tuple(Capsule._from_packed(packed[i : i + 1], moving) for i in range(len(ARM_SEGMENTS)))
+        object.__setattr__(self, "capsules", capsules)
         object.__setattr__(self, "_packed", _frozen(packed))
 
     def __iter__(self) -> Iterator[Capsule]:
