@@ -50,9 +50,21 @@ every joint limit (each joint speeding towards a target velocity, then braking t
 keeps the true distance at least d_safe, every tick checked with exact capsule distances. The
 rest are *undecided* and reported apart: neither a certain breach nor an escape was found.
 
+The first frame after the onset may show a hand moved a few millimetres, inside the stream's
+1-2 cm of noise: no detector can react to it. The *detection rule* asks the escape search
+again from the state at :func:`detected_at`, the delivery of the first frame whose wrist or hand
+is 4 noise sigma from its true standing position (a generous detector: it knows that pose). A
+run with a causal escape and none from there was lost, along this controller's own trajectory,
+before a detector could see the motion; it is reported apart (``detected_escape``). The escape
+from there still knows where the hand will go.
+
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
-                                [--executor dask|serial] [--scheduler tcp://host:8786] [--workers 2]
+                                [--only mico2:183,jaco2:289] [--executor dask|serial]
+                                [--scheduler tcp://host:8786] [--workers 2]
                                 [--methods qp_ssm,qp,pinv,vpf] [--figure]
+
+``--only`` runs just the named scenarios (robot:seed), e.g. to look again at a breach of a
+large run; ``--per-robot``, ``--robots`` and ``--seed`` are then unused.
 
 The scenarios run through :func:`vpf_qp.sweep.map_runs`: a Dask ``LocalCluster`` by default,
 an existing cluster with ``--scheduler``, or serially; the results do not depend on it.
@@ -88,7 +100,7 @@ import vpf_qp
 from vpf_qp import bench, sweep
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
-from vpf_qp.geometry import HumanArm, ObstacleSet
+from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
 from vpf_qp.sim import SPEED_TOLERANCE, simulate
@@ -402,6 +414,30 @@ def seen_at(case: Case, frames: list | None = None) -> float:
     return min((f.delivery for f in frames if f.capture > case.onset), default=math.inf)
 
 
+#: Noise deviations a measured wrist or hand must move from its standing position to count as
+#: seen by :func:`detected_at`.
+DETECTION_SIGMAS = 4.0
+#: The joints whose displacement :func:`detected_at` watches: a reach moves them the most.
+WATCHED = ("wrist", "hand")
+
+
+def detected_at(case: Case, frames: list | None = None, sigmas: float = DETECTION_SIGMAS) -> float:
+    """Delivery time (s) of the first frame captured after the onset whose wrist or hand is more
+    than ``sigmas`` times the stream's noise from its true position at the onset (inf: none).
+
+    The earliest a detector could flag the motion, and a generous one: it knows the standing
+    pose exactly. At 4 sigma, per joint and frame, noise alone crosses the threshold with
+    probability P(chi2_3 > 16) = 1.1e-3; with two joints at 30 Hz, a false alarm about every
+    15 s, so a real detector needs a larger threshold and sees the motion later."""
+    frames = case.stream().frames(0.0, case.duration) if frames is None else frames
+    standing = case.joints(case.onset)  # shoulder, elbow, wrist, hand
+    rows = [ARM_JOINTS.index(name) for name in WATCHED]
+    threshold = sigmas * case.noise
+    seen = [f.delivery for f in frames if f.capture > case.onset
+            and max(np.linalg.norm(f.joints[name] - standing[row]) for name, row in zip(WATCHED, rows)) > threshold]
+    return min(seen, default=math.inf)
+
+
 #: How far past the reaction (s) the survivability proof looks: a later certain breach would
 #: need a person covering a link's whole reach of joint travel; stopping earlier proves less.
 PROOF_HORIZON = 4.0
@@ -613,6 +649,10 @@ class Run:
     #: An escape from that state is shown: the run kept d_safe, or :func:`find_escape` found one.
     #: Causally survivable runs without one are undecided.
     causal_escape: bool = True
+    #: The detection rule: an escape is shown from the run's state when a 4-sigma detector first
+    #: sees the motion (:func:`detected_at`): the run kept d_safe, or :func:`find_escape` found
+    #: one from there. None: not judged (the runs files of commits before the rule).
+    detected_escape: bool | None = None
 
 
 @dataclass
@@ -648,7 +688,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     certain breach, so the others are survivable without the proof -- ``"all"``, or ``"none"``
     (every run counts as survivable, with an escape). A causally survivable run that went below
     d_safe also gets an escape search from its state at :func:`seen_at` (:func:`find_escape`):
-    ``causal_escape`` says whether survival was shown, not just a loss not proven."""
+    ``causal_escape`` says whether survival was shown, not just a loss not proven. One with that
+    escape gets a second search, from its state at :func:`detected_at` (``detected_escape``)."""
     start = time.perf_counter()
     planner.reset()
     planner.tracker.reset()
@@ -661,7 +702,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
     k, ends0, moved_at_onset = 0, None, 0.0
-    react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames)} if judge != "none" else {}
+    react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames),
+             "detected": detected_at(case, frames)} if judge != "none" else {}
     states = {}
     for k in range(n):
         t = k * dt
@@ -715,11 +757,15 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     d_safe = config.d_safe
     prove = judge == "all" or min_d < d_safe
     verdicts = {rule: certain_breach(robot, case, *states[rule], k, d_safe) is None
-                if prove and rule in states else True for rule in react}
-    # A run that kept d_safe is its own escape; one that did not needs a witness.
-    escape = judge == "none" or min_d >= d_safe or (
-        verdicts["causal_survivable"] and "causal_survivable" in states
-        and find_escape(robot, case, *states["causal_survivable"], n - 1, d_safe, dt) is not None)
+                if prove and rule in states else True for rule in ("survivable", "causal_survivable") if rule in react}
+    # A run that kept d_safe is its own escape; one that did not needs a witness, from the state
+    # it was in when the first frame showing the motion arrived (causal), and again from the
+    # state when a detector could see it (none if it never could, or the run had ended).
+    kept = judge == "none" or min_d >= d_safe
+    escape = kept or (verdicts["causal_survivable"] and "causal_survivable" in states
+                      and find_escape(robot, case, *states["causal_survivable"], n - 1, d_safe, dt) is not None)
+    detected_escape = kept or (escape and "detected" in states
+                               and find_escape(robot, case, *states["detected"], n - 1, d_safe, dt) is not None)
     return Run(
         robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=verdicts.get("survivable", True),
         min_distance=min_d, collision=min_d < 0.0, breach=min_d < config.d_safe - BREACH_TOLERANCE,
@@ -727,7 +773,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         time_to_goal=arrival, finite=finite, accel_excess=max(accel_excess, 0.0), steps=k + 1,
         seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
-        causal_escape=bool(escape),
+        causal_escape=bool(escape), detected_escape=bool(detected_escape),
     )
 
 
@@ -817,6 +863,10 @@ SETS: dict[tuple[str, str], tuple[str, Callable[[Run], bool]]] = {
                               "apart)", lambda r: r.causal_survivable and not r.causal_escape),
     ("causal", "unsurvivable"): ("Unsurvivable scenarios, causal rule (breach certain, reported apart)",
                                  lambda r: not r.causal_survivable),
+    ("detected", "escape"): ("Survivable scenarios, escape shown, detection rule (reaction from the first frame in "
+                             "which a 4-sigma detector sees the motion)", lambda r: r.detected_escape is True),
+    ("detected", "lost"): ("Escape shown under the causal rule but none from the detection (lost before the motion "
+                           "could be seen; reported apart)", lambda r: r.causal_escape and r.detected_escape is False),
     ("clairvoyant", "survivable"): ("Survivable scenarios, clairvoyant rule (reaction at the onset itself; no certain "
                                     "breach proven)", lambda r: r.survivable),
     ("clairvoyant", "unsurvivable"): ("Unsurvivable scenarios, clairvoyant rule (breach certain, reported apart)",
@@ -825,9 +875,13 @@ SETS: dict[tuple[str, str], tuple[str, Callable[[Run], bool]]] = {
 
 
 def tables(runs: list[Run], robots, methods) -> tuple[str, list[dict]]:
-    """Markdown tables (one per set of :data:`SETS`) and the CSV rows."""
+    """Markdown tables (one per set of :data:`SETS`) and the CSV rows; none of the detection
+    rule for runs that were not judged by it (older runs files)."""
     out, rows = [], []
+    judged = {"detected": any(r.detected_escape is not None for r in runs)}
     for (rule, name), (heading, member) in SETS.items():
+        if not judged.get(rule, True):
+            continue
         out += [f"### {heading}", "", "| robot | method | " + " | ".join(c for _, c in COLUMNS) + " |",
                 "|---|---|" + "---|" * len(COLUMNS)]
         for robot in [*robots, "all"]:
@@ -859,10 +913,11 @@ def failures(runs: list[Run]) -> str:
             continue
         what = "collision" if r.collision else "breach"
         modes = ", ".join(f"{m} {c}" for m, c in sorted(r.modes.items(), key=lambda x: -x[1]))
-        causal = verdict(r)
-        lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {what} | {r.min_distance:.3f} | {modes} |")
-    table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | outcome | min dist (m) | steps per mode |",
-             "|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
+        causal, detected = verdict(r), {True: "escape", False: "lost", None: "-"}[r.detected_escape]
+        lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {detected} | {what} | "
+                     f"{r.min_distance:.3f} | {modes} |")
+    table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | detection rule | outcome | min dist (m) | steps per mode |",
+             "|---|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
     kinds = [f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} |" for kind, rs in sorted(stalled.items())]
     table += ["", "Survivable runs with no collision or breach that did not arrive, by kind:", "",
               "| kind | runs | min dist (m, median) |", "|---|---|---|", *kinds] if kinds else []
@@ -875,6 +930,8 @@ def failures(runs: list[Run]) -> str:
 #: The per-run file of a results directory: one row per scenario and method.
 RUNS_FILE = "runs.csv"
 _RUN_TYPES = typing.get_type_hints(Run)
+#: Columns a runs file may lack (written as empty when None): rules added after the file's commit.
+_OPTIONAL = {f.name for f in dataclasses.fields(Run) if f.default is None}
 
 
 #: What produced a run besides its scenario: the commit and the suite's planner override
@@ -896,6 +953,10 @@ def write_runs(path: Path, runs: list[Run], commit: str, retreat_derate: float |
 
 def _parse(name: str, text: str):
     kind = _RUN_TYPES[name]
+    if name in _OPTIONAL:
+        if text == "":
+            return None
+        kind = next(a for a in typing.get_args(kind) if a is not type(None))
     if kind is bool:
         if text not in ("True", "False"):
             raise ValueError(f"{name}: expected True or False, got {text!r}")
@@ -909,11 +970,11 @@ def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
     runs, provenance = [], set()
     with open(path, newline="") as f:
         for i, row in enumerate(csv.DictReader(f), start=2):
-            missing = [n for n in (*names, *PROVENANCE) if n not in row]
+            missing = [n for n in (*names, *PROVENANCE) if n not in row and n not in _OPTIONAL]
             if missing:
                 raise SystemExit(f"{path}:{i}: missing columns {missing}")
             try:
-                runs.append(Run(**{n: _parse(n, row[n]) for n in names}))
+                runs.append(Run(**{n: _parse(n, row.get(n, "")) for n in names}))
             except ValueError as error:
                 raise SystemExit(f"{path}:{i}: {error}") from None
             provenance.add(tuple(row[n] for n in PROVENANCE))
@@ -1017,7 +1078,10 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         "certain_breach) at the delivery of the first frame that shows the motion (causal) or at the onset itself "
         "(clairvoyant). Escape shown: under the causal rule, the run kept d_safe or an admissible joint command "
         "sequence from that state keeps it against the true motion (find_escape); undecided: neither a proof nor an "
-        "escape. The sets are per run, so they differ between methods.", "",
+        "escape. Detection rule: the same escape search from the run's state at the delivery of the first frame in "
+        f"which the wrist or hand is {DETECTION_SIGMAS:g} noise sigma from its standing position (detected_at); a run with "
+        "an escape under the causal rule and none there was lost before a detector could see the motion. The sets are "
+        "per run, so they differ between methods.", "",
     ]
     text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
             + failures(runs))
@@ -1032,12 +1096,27 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
     return text
 
 
+def _scenarios(text: str) -> list[tuple[str, int]]:
+    """``--only``: "robot:seed,robot:seed" as [(robot, seed)], each robot one of :data:`ROBOTS`."""
+    chosen = []
+    for item in filter(None, text.split(",")):
+        robot, _, seed = item.partition(":")
+        if robot not in ROBOTS or not seed.strip().isdigit():
+            raise argparse.ArgumentTypeError(f"{item!r}: expected robot:seed with a robot of {list(ROBOTS)} and a seed >= 0")
+        chosen.append((robot, int(seed)))
+    if not chosen:
+        raise argparse.ArgumentTypeError("expected at least one robot:seed")
+    return list(dict.fromkeys(chosen))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--per-robot", type=int, default=75, help="scenarios per robot (the full run: 10000)")
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--seed", type=int, default=0, help="first scenario seed of each robot")
+    parser.add_argument("--only", type=_scenarios, default=None, metavar="ROBOT:SEED,...",
+                        help="run these scenarios only (instead of --per-robot, --robots and --seed)")
     sweep.add_executor_arguments(parser)
     parser.add_argument("--out", type=Path, default=RESULTS, help=f"directory of safety.md, safety.csv and {RUNS_FILE}")
     parser.add_argument("--merge", type=Path, nargs="+", metavar="DIR",
@@ -1046,7 +1125,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--retreat-derate", type=float, default=None,
                         help="PlannerConfig.retreat_derate for every method (0: no braking-distance bound; default: the config's)")
     args = parser.parse_args(argv)
-    robots = [r for r in args.robots.split(",") if r]
+    robots = [r for r in args.robots.split(",") if r] if args.only is None else list(dict.fromkeys(r for r, _ in args.only))
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
@@ -1060,7 +1139,8 @@ def main(argv: list[str] | None = None) -> None:
                    f"of commit {commit}, scenarios per robot {seeds}.")
     else:
         commit, retreat_derate = bench.environment()["commit"], args.retreat_derate
-        tasks = [(robot, args.seed + i, methods, False, args.retreat_derate) for robot in robots for i in range(args.per_robot)]
+        chosen = args.only or [(robot, args.seed + i) for robot in robots for i in range(args.per_robot)]
+        tasks = [(robot, seed, methods, False, args.retreat_derate) for robot, seed in chosen]
         start = time.perf_counter()
         results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
                                  note=lambda task: f"{task[0]} seed {task[1]}")
@@ -1068,8 +1148,10 @@ def main(argv: list[str] | None = None) -> None:
         wall = time.perf_counter() - start
         per_scenario = wall / max(len(tasks), 1)
         full_hours = per_scenario * 10000 * len(robots) / 3600.0
+        selection = (f"--only {','.join(f'{r}:{s}' for r, s in args.only)}" if args.only else
+                     f"--per-robot {args.per_robot} --robots {args.robots} --seed {args.seed}")
         command = (
-            f"`python benchmarks/safety.py --per-robot {args.per_robot} --robots {args.robots} --seed {args.seed} "
+            f"`python benchmarks/safety.py {selection} "
             f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
             f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
             f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {sum(r.seconds for r in runs):.0f} s of runs). "

@@ -1,5 +1,6 @@
-"""benchmarks/detection.py: the detection time and the last tick with an escape, on a fast
-reach of the safety suite (mico2 seed 183: frames lost mid-reach, a breach at 9ba3a51)."""
+"""The detection time (benchmarks/safety.py) and the last tick with an escape
+(benchmarks/detection.py), on a fast reach of the safety suite (mico2 seed 183: frames lost
+mid-reach, a breach at 9ba3a51), and the suite's detection rule on it."""
 
 import math
 import sys
@@ -34,14 +35,14 @@ def _displacement(case, frame) -> float:
 
 def test_detection_is_the_first_frame_past_the_threshold(reach):
     _, case, frames, _ = reach
-    seen = detection.detected_at(case, frames)
+    seen = safety.detected_at(case, frames)
     assert safety.seen_at(case, frames) <= seen < case.human_end
     after_onset = [f for f in frames if f.capture > case.onset]
-    first = min((f for f in after_onset if _displacement(case, f) > detection.DETECTION_SIGMAS * case.noise),
+    first = min((f for f in after_onset if _displacement(case, f) > safety.DETECTION_SIGMAS * case.noise),
                 key=lambda f: f.delivery)
     assert seen == first.delivery
-    assert all(_displacement(case, f) <= detection.DETECTION_SIGMAS * case.noise for f in after_onset if f.delivery < seen)
-    assert detection.detected_at(case, frames, sigmas=1e6) == math.inf  # a hand that never moves that far
+    assert all(_displacement(case, f) <= safety.DETECTION_SIGMAS * case.noise for f in after_onset if f.delivery < seen)
+    assert safety.detected_at(case, frames, sigmas=1e6) == math.inf  # a hand that never moves that far
 
 
 def test_the_last_escape_tick_has_an_escape_and_the_next_one_none(reach):
@@ -60,3 +61,18 @@ def test_the_last_escape_tick_has_an_escape_and_the_next_one_none(reach):
     # The states are the loop's own: the first is the start at rest.
     np.testing.assert_array_equal(record.state[0][0], case.q_start)
     assert not record.state[0][1].any()
+
+
+def test_the_detection_rule_asks_for_an_escape_from_the_state_at_the_detection(reach):
+    """The run's ``detected_escape`` is the escape search from its recorded state at the first
+    tick at or after the detection, and the rule follows from the causal one."""
+    robot, case, frames, record = reach
+    run = safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames)
+    d_safe = PlannerConfig().d_safe
+    assert run.min_distance < d_safe and run.causal_escape  # the rule is asked, not waived
+    tick = int(math.ceil(safety.detected_at(case, frames) / safety.DT - 1e-9))
+    last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+    expected = safety.find_escape(robot, case, *record.state[tick], tick, last_tick, d_safe) is not None
+    assert run.detected_escape is expected
+    unjudged = safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames, judge="none")
+    assert unjudged.detected_escape is True and unjudged.causal_escape is True

@@ -1,6 +1,7 @@
 """benchmarks/safety.py's per-run records: a large run split in seed chunks and merged gives
 the report of the whole run, and chunks that overlap or mix commits are refused."""
 
+import argparse
 import csv
 import dataclasses
 import math
@@ -87,6 +88,30 @@ def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
         safety.read_runs(path)
 
 
+def test_a_file_from_before_the_detection_rule_reads_as_unjudged(tmp_path, runs):
+    """Chunks written before ``detected_escape`` existed merge and report without its tables."""
+    path = _chunk(tmp_path / "old", runs) / safety.RUNS_FILE
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[k for k in rows[0] if k != "detected_escape"])
+        writer.writeheader()
+        writer.writerows({k: v for k, v in row.items() if k != "detected_escape"} for row in rows)
+    back, _ = safety.read_runs(path)
+    assert all(r.detected_escape is None for r in back)
+    assert _fields([dataclasses.replace(r, detected_escape=None) for r in runs]) == _fields(back)
+    old, _ = safety.tables(back, ["mico2", "ur5"], METHODS)
+    new, _ = safety.tables(runs, ["mico2", "ur5"], METHODS)
+    assert "detection rule" not in old and "detection rule" in new
+
+
+def test_only_names_scenarios_as_robot_and_seed():
+    assert safety._scenarios("mico2:3,ur5:17,mico2:3") == [("mico2", 3), ("ur5", 17)]
+    for bad in ("kuka:3", "mico2", "mico2:-1", "mico2:x", ","):
+        with pytest.raises(argparse.ArgumentTypeError):
+            safety._scenarios(bad)
+
+
 def test_the_breach_rate_interval_brackets_the_rate_and_shrinks_with_runs():
     """Wilson intervals: none seen in 300 runs still allows up to 1.3 %; the interval holds the
     observed rate and narrows as runs accumulate."""
@@ -97,3 +122,10 @@ def test_the_breach_rate_interval_brackets_the_rate_and_shrinks_with_runs():
         assert low < 0.04 < high
     assert safety.rate_interval(400, 10000)[1] - safety.rate_interval(400, 10000)[0] < safety.rate_interval(4, 100)[1] - safety.rate_interval(4, 100)[0]
     assert all(map(math.isnan, safety.rate_interval(0, 0)))
+
+
+def test_only_runs_just_the_named_scenarios(tmp_path):
+    safety.main(["--only", "ur5:1,mico2:0", "--executor", "serial", "--methods", "pinv", "--out", str(tmp_path)])
+    back, _ = safety.read_runs(tmp_path / safety.RUNS_FILE)
+    assert sorted((r.robot, r.seed, r.method) for r in back) == [("mico2", 0, "pinv"), ("ur5", 1, "pinv")]
+    assert "--only ur5:1,mico2:0" in (tmp_path / "safety.md").read_text()

@@ -209,15 +209,38 @@ def test_no_collision_or_breach_where_an_escape_is_shown(runs):
     assert not bad, bad
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="known gap (docs/safety_results.md): fast hands come within 1-22 mm of the arm (d_safe 50 mm) where an escape still "
+    "existed from the state the arm was in when a 4-sigma detector could first see the motion",
+)
+def test_no_collision_or_breach_where_an_escape_is_shown_after_the_detection(runs):
+    member = safety.SETS["detected", "escape"][1]
+    bad = [(r.robot, r.seed, r.kind, round(r.min_distance, 3)) for r in runs if member(r) and r.breach]
+    assert not bad, bad
+
+
+def test_the_detection_rule_narrows_the_causal_one(runs):
+    """An escape after the detection is asked only of runs with a causal one, and every run that
+    kept d_safe has both; some causal escapes are gone by the detection (the rule is exercised)."""
+    d_safe = PlannerConfig().d_safe
+    assert all(r.detected_escape in (True, False) for r in runs)
+    assert all(r.causal_escape for r in runs if r.detected_escape)
+    assert all(r.detected_escape for r in runs if r.min_distance >= d_safe)
+    lost = [r for r in runs if safety.SETS["detected", "lost"][1](r)]
+    assert lost and all(r.min_distance < d_safe for r in lost)
+
+
 @pytest.mark.parametrize("rule, name, share, deepest", [
-    ("causal", "escape", 0.025, -0.01), ("clairvoyant", "survivable", 0.09, -0.02),
+    ("causal", "escape", 0.025, -0.01), ("detected", "escape", 0.015, 0.0), ("clairvoyant", "survivable", 0.09, -0.02),
 ])
 def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, name, share, deepest):
-    """The regression guard while the gap above is open (docs/safety_results.md). Measured: 6
-    breaches and 1 collision (1.4 mm deep) in the 363 runs with an escape shown (1.7 %); 23 runs
-    undecided, 20 of them breached; 30 breaches and 22 collisions in the 390 clairvoyantly
-    survivable runs (7.7 %), the deepest penetration 1.5 cm. A change that breaches more often
-    or deeper fails here."""
+    """The regression guard while the gaps above are open (docs/safety_results.md). Measured: 7
+    breaches and 2 collisions (4 mm deep) in the 371 runs with a causal escape shown (1.9 %); 18
+    runs undecided, 15 of them breached; 4 breaches and no collision (closest 1 mm) in the 368
+    runs with an escape after the detection (1.1 %); 28 breaches and 20 collisions in the 395
+    clairvoyantly survivable runs (7.1 %), the deepest penetration 1.8 cm. A change that breaches
+    more often or deeper fails here."""
     member = safety.SETS[rule, name][1]
     chosen = [r for r in runs if member(r)]
     breached = [(r.robot, r.seed) for r in chosen if r.breach]
