@@ -53,6 +53,57 @@ def test_a_stale_tracker_brakes_to_a_protective_stop_and_fresh_frames_resume(rob
     assert np.all(steps <= planner.ddq_max * DT + 1e-9)
 
 
+def _drop_while_approaching(robot, speed, solver=None, steps=120):
+    """Frames at 30 Hz until 0.5 s of an arm moving at ``speed`` (m/s) towards the end
+    effector, none after: per step the mode, the command, the brake from the last command, and
+    the distance to the (last) tracked arm."""
+    tracker = SkeletonTracker()
+    planner = vpf_qp.Planner(robot, tracker=tracker, solver=solver)
+    q = robot.q_home.copy()
+    p_ee = robot.ee_position(q)
+    goal = p_ee + np.array([0.0, -0.3, -0.1])
+    wrist = _arm_joints(np.zeros(3))["wrist"]
+    towards = (p_ee - wrist) / np.linalg.norm(p_ee - wrist)
+    log, dq_prev = [], np.zeros(robot.nv)
+    for k in range(steps):
+        t = k * DT
+        if t < 0.5 and k % 3 == 0:
+            tracker.update(t, _arm_joints(speed * t * towards))
+        step = planner.step(q, goal, [], DT, now=t)
+        log.append((step.info, step.dq, vpf_qp.qp.brake(dq_prev, planner.ddq_max, DT)))
+        dq_prev = step.dq
+        q = robot.integrate(q, step.dq, DT)
+    return planner, log
+
+
+def test_a_stale_tracker_keeps_evading_a_hand_last_seen_approaching(robot):
+    """Braking in place would park the arm in front of the hand: while the stream is lost the
+    task stays halted and the arm keeps moving away from the last tracked arm, within every
+    limit. A person last seen standing still gets the plain stop."""
+    planner, log = _drop_while_approaching(robot, 0.4)
+    stale = [(info, dq, brake) for info, dq, brake in log if "tracker_stale" in info.faults]
+    assert stale and all(info.mode == "protective_stop" for info, _, _ in stale)
+    assert not any(np.allclose(dq, brake) for _, dq, brake in stale), "braked in front of the hand"
+    assert stale[-1][0].min_distance > stale[0][0].min_distance + 0.02, "did not move away"
+    commands = np.array([dq for _, dq, _ in log])
+    assert np.all(np.abs(np.diff(commands, axis=0)) <= planner.ddq_max * DT + 1e-9)
+    assert np.all(np.abs(commands) <= robot.dq_max + 1e-9)
+
+    _, still = _drop_while_approaching(robot, 0.0)
+    stopped = [(dq, brake) for info, dq, brake in still if "tracker_stale" in info.faults]
+    assert stopped and all(np.allclose(dq, brake) for dq, brake in stopped)
+    assert np.allclose(stopped[-1][0], 0.0)
+
+
+def test_the_paper_resolver_brakes_when_the_tracker_is_stale(robot):
+    """The pseudo-inverse keeps no limit, so its answer never replaces the brake: every joint
+    slows down to rest."""
+    _, log = _drop_while_approaching(robot, 0.4, solver="pinv", steps=250)
+    stale = np.array([dq for info, dq, _ in log if "tracker_stale" in info.faults])
+    assert len(stale) > 1 and np.all(np.abs(stale[1:]) <= np.abs(stale[:-1]) + 1e-12)
+    assert np.allclose(stale[-1], 0.0)
+
+
 def test_a_planner_with_a_tracker_needs_the_time(robot):
     planner = vpf_qp.Planner(robot, tracker=SkeletonTracker())
     with pytest.raises(vpf_qp.InputError, match="now"):

@@ -211,7 +211,7 @@ def test_no_collision_or_breach_where_an_escape_is_shown(runs):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="known gap (docs/safety_results.md): fast hands come within 1-22 mm of the arm (d_safe 50 mm) where an escape still "
+    reason="known gap (docs/safety_results.md): fast hands come within 5-22 mm of the arm (d_safe 50 mm) where an escape still "
     "existed from the state the arm was in when a 4-sigma detector could first see the motion",
 )
 def test_no_collision_or_breach_where_an_escape_is_shown_after_the_detection(runs):
@@ -237,7 +237,7 @@ def test_the_detection_rule_narrows_the_causal_one(runs):
 def test_the_breaches_on_survivable_scenarios_do_not_grow(runs, rule, name, share, deepest):
     """The regression guard while the gaps above are open (docs/safety_results.md). Measured: 7
     breaches and 2 collisions (4 mm deep) in the 371 runs with a causal escape shown (1.9 %); 18
-    runs undecided, 15 of them breached; 4 breaches and no collision (closest 1 mm) in the 368
+    runs undecided, 15 of them breached; 4 breaches and no collision (closest 5 mm) in the 368
     runs with an escape after the detection (1.1 %); 28 breaches and 20 collisions in the 395
     clairvoyantly survivable runs (7.1 %), the deepest penetration 1.8 cm. A change that breaches
     more often or deeper fails here."""

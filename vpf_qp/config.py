@@ -124,6 +124,13 @@ class PlannerConfig:
       that filter's jitter gave: on 400 safety-suite
       scenarios, with the default quiet tracker, breaches went from 10 to 4 with the arrivals
       unchanged (docs/safety.md, "Two models"). 0: the tracked speed as is.
+    * ``stale_approach_speed`` -- m/s: while the tracker is stale (a protective stop) the task
+      is halted and the arm brakes to rest, unless the person's last tracked arm sets distance
+      rows or repulsion, or has a yield term closing faster than this (its raw tracked closing
+      speed): then the QP's answer keeps evading it. A hand last seen reaching keeps moving while
+      frames are lost, and an arm braked in its path is struck (safety suite: ur5 279, jaco2 477,
+      docs/safety_results.md). 0.1 m/s: above the 0.08 m/s jitter of a person standing still
+      (``TrackerConfig.acceleration_noise``), whom a protective stop should not flee.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -191,6 +198,7 @@ class PlannerConfig:
     w_yield: float = 1.0
     yield_horizon: float = 5.0
     yield_uncertainty: float = 0.3
+    stale_approach_speed: float = 0.1
     w_damping: float = 1e-4
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
@@ -220,7 +228,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

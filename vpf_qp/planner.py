@@ -78,7 +78,10 @@ class StepInfo:
       virtual target), ``"blocked"`` (the goal lies inside an obstacle's outer sphere: holding
       at a stand-off), ``"arrived"`` (inside the goal tolerances), ``"brake"`` (no checked
       solution: braking within the acceleration limits), ``"protective_stop"`` (the tracker is
-      stale: braking to rest until fresh frames arrive), ``"ssm_stop"`` (a person is closer than
+      stale: the task is halted until fresh frames arrive and the arm brakes to rest, unless the
+      person's last tracked arm sets distance rows or repulsion, or was last seen closing faster
+      than ``stale_approach_speed``: QP backends then keep evading it, within every limit),
+      ``"ssm_stop"`` (a person is closer than
       even a stopped robot's protective distance: the task is halted, IEC 60204-1 category 2,
       while avoidance and the distance rows still act).
     * ``min_distance``: smallest link-to-obstacle surface distance (m), inf without obstacles.
@@ -181,6 +184,15 @@ class _Resolved:
     relaxed_joints: tuple[int, ...]
     num_rows: int
     problem: qpsolvers.Problem | None = None  # the hard QP (None for pseudo-inverse backends)
+    approaching: int = 0  # yield pairs closing faster than PlannerConfig.stale_approach_speed
+
+    @property
+    def evading(self) -> bool:
+        """Whether a limit-keeping QP answer had an obstacle to keep away from: distance rows
+        (inside ``d_influence``, or an approach fast enough for the braking-distance bound),
+        repulsion, or a yield term on an obstacle that is closing in. Not the yield margin on a
+        person standing still. A pseudo-inverse answer keeps no limit, so it never counts."""
+        return self.problem is not None and bool(self.num_rows or self.repulsion.capsule.size or self.approaching)
 
 
 class Planner:
@@ -334,18 +346,23 @@ class Planner:
         if mode == "detour":
             v_att = self._detour_velocity(p_ee)
         separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set, dt)
-        if ssm_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
-            v_att = v_att * ssm_scale
-            omega_att = None if omega_att is None else omega_att * ssm_scale
+        task_scale = 0.0 if stale else ssm_scale
+        if task_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
+            v_att = v_att * task_scale
+            omega_att = None if omega_att is None else omega_att * task_scale
             if ssm_scale == 0.0:
                 mode = "ssm_stop"
 
         result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace)
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         self._last_problem = result.problem
-        if stale:  # where the person is now is unknown: stop along the path, within the limits
-            dq = qp.brake(state.dq_prev, self.ddq_max, dt, self._joint_bounds(q, state.dq_prev, dt)[0])
+        if stale:
             mode = "protective_stop"
+            # Where the person is now is unknown. Braking in place would park the arm in front of
+            # a hand last seen approaching, so the QP's answer (task halted) keeps evading the
+            # last tracked arm; with nothing to evade the arm stops along its path.
+            if not result.evading:
+                dq = qp.brake(state.dq_prev, self.ddq_max, dt, self._joint_bounds(q, state.dq_prev, dt)[0])
         if self.oscillation == "virtual_target":
             ee_distance = float(distances.distance[self._ee_capsules].min(initial=math.inf))
             self._monitor.observe(ee_distance, goal_distance, float(np.linalg.norm(v_att)), dt)
@@ -479,6 +496,7 @@ class Planner:
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
+        approaching = 0
         if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
             if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
@@ -486,12 +504,13 @@ class Planner:
             yielding = fields.yield_pairs(
                 pairs.obstacles, pair_distance, closing, config.predictive_reach, config.d_safe, config.yield_horizon
             )
+            approaching = int(np.count_nonzero(pairs.approach[yielding] > config.stale_approach_speed))
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
                 terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
-        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem)
+        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, approaching)
 
     def _joint_bounds(self, q, dq_prev, dt) -> tuple[Bounds, np.ndarray]:
         """The joint velocity bounds (rad/s) at ``q`` after ``dq_prev``: acceleration, then
