@@ -184,15 +184,19 @@ class _Resolved:
     relaxed_joints: tuple[int, ...]
     num_rows: int
     problem: qpsolvers.Problem | None = None  # the hard QP (None for pseudo-inverse backends)
-    approaching: int = 0  # yield pairs closing faster than PlannerConfig.stale_approach_speed
+    yielding: np.ndarray | None = None  # indices of the pairs with a yield term
 
-    @property
-    def evading(self) -> bool:
+    def evading(self, approach: np.ndarray, min_closing: float) -> bool:
         """Whether a limit-keeping QP answer had an obstacle to keep away from: distance rows
         (inside ``d_influence``, or an approach fast enough for the braking-distance bound),
-        repulsion, or a yield term on an obstacle that is closing in. Not the yield margin on a
-        person standing still. A pseudo-inverse answer keeps no limit, so it never counts."""
-        return self.problem is not None and bool(self.num_rows or self.repulsion.capsule.size or self.approaching)
+        repulsion, or a yield term on a pair whose obstacle closes faster than ``min_closing``
+        (m/s; ``approach`` the pairs' tracked closing speeds). Not the yield margin on a person
+        standing still. A pseudo-inverse answer keeps no limit, so it never counts. Asked only
+        while the tracker is stale, so the step's hot path does not pay for it."""
+        if self.problem is None:
+            return False
+        closing = self.yielding is not None and bool(np.any(approach[self.yielding] > min_closing))
+        return bool(self.num_rows or self.repulsion.capsule.size or closing)
 
 
 class Planner:
@@ -361,7 +365,7 @@ class Planner:
             # Where the person is now is unknown. Braking in place would park the arm in front of
             # a hand last seen approaching, so the QP's answer (task halted) keeps evading the
             # last tracked arm; with nothing to evade the arm stops along its path.
-            if not result.evading:
+            if not result.evading(pairs.approach, config.stale_approach_speed):
                 dq = qp.brake(state.dq_prev, self.ddq_max, dt, self._joint_bounds(q, state.dq_prev, dt)[0])
         if self.oscillation == "virtual_target":
             ee_distance = float(distances.distance[self._ee_capsules].min(initial=math.inf))
@@ -496,7 +500,7 @@ class Planner:
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
-        approaching = 0
+        yielding = None
         if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
             if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
@@ -504,13 +508,12 @@ class Planner:
             yielding = fields.yield_pairs(
                 pairs.obstacles, pair_distance, closing, config.predictive_reach, config.d_safe, config.yield_horizon
             )
-            approaching = int(np.count_nonzero(pairs.approach[yielding] > config.stale_approach_speed))
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
                 terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
-        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, approaching)
+        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding)
 
     def _joint_bounds(self, q, dq_prev, dt) -> tuple[Bounds, np.ndarray]:
         """The joint velocity bounds (rad/s) at ``q`` after ``dq_prev``: acceleration, then
