@@ -174,13 +174,47 @@ def _touching_normal(d1: np.ndarray, d2: np.ndarray, normal: np.ndarray) -> None
     normal[0], normal[1], normal[2] = x / norm, y / norm, z / norm
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _closest_parameters(a, b, c, e, f) -> tuple[float, float]:
+    """Ericson's clamped closest-point parameters (s, t) in [0, 1] of two segments, from
+    ``a = d1.d1``, ``b = d1.d2``, ``c = d1.r``, ``e = d2.d2``, ``f = d2.r`` (d1, d2 the axes,
+    r = A - OA). s: the closest point of the link's line to the obstacle's line, clamped to the
+    segment; t: the obstacle point closest to it, clamped; s again for that t (unchanged unless
+    t was clamped: his two clamped branches in one formula). A point obstacle has b = f = 0
+    exactly, so t = 0 and s is the point's projection."""
+    s = _clamp01((b * f - c * e) / max(a * e - b * b, _FLOOR))
+    t = _clamp01((b * s + f) / max(e, _FLOOR))
+    s = _clamp01((b * t - c) / max(a, _FLOOR))
+    return s, t
+
+
+@numba.njit(cache=True, nogil=True)
+def segment_distance(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray) -> float:
+    """Distance (m) between the segments ``a0 -> a1`` and ``b0 -> b1`` (each (3,), world, m):
+    the axis distance of two capsules, without the closest points (compiled; for callers that
+    need only the gap, such as :mod:`vpf_qp.escape`'s roll-outs)."""
+    a = b = c = e = f = 0.0
+    for i in range(3):
+        d1 = a1[i] - a0[i]
+        d2 = b1[i] - b0[i]
+        r = a0[i] - b0[i]
+        a += d1 * d1
+        b += d1 * d2
+        c += d1 * r
+        e += d2 * d2
+        f += d2 * r
+    s, t = _closest_parameters(a, b, c, e, f)
+    gap = 0.0
+    for i in range(3):
+        v = (a0[i] + s * (a1[i] - a0[i])) - (b0[i] + t * (b1[i] - b0[i]))
+        gap += v * v
+    return math.sqrt(gap)
+
+
 @numba.njit(cache=True, nogil=True)
 def _segment_pairs(A, B, RA, OA, OB, RO, distance, point_link, point_obstacle, normal, t_link, t_obstacle) -> None:
-    """Ericson's clamped closest points of every (link, obstacle) axis pair, written into the
-    (K, M) outputs. s: the closest point of the link's line to the obstacle's line, clamped to
-    the segment; t: the obstacle point closest to it, clamped; s again for that t (unchanged
-    unless t was clamped: his two clamped branches in one formula). A point obstacle has
-    b = f = 0 exactly, so t = 0 and s is the point's projection."""
+    """The clamped closest points (:func:`_closest_parameters`) of every (link, obstacle) axis
+    pair, written into the (K, M) outputs."""
     d1 = np.empty(3)
     d2 = np.empty(3)
     v = np.empty(3)
@@ -197,9 +231,7 @@ def _segment_pairs(A, B, RA, OA, OB, RO, distance, point_link, point_obstacle, n
                 e += d2[i] * d2[i]
                 c += d1[i] * r
                 f += d2[i] * r
-            s = _clamp01((b * f - c * e) / max(a * e - b * b, _FLOOR))
-            t = _clamp01((b * s + f) / max(e, _FLOOR))
-            s = _clamp01((b * t - c) / max(a, _FLOOR))
+            s, t = _closest_parameters(a, b, c, e, f)
             for i in range(3):
                 v[i] = (A[k, i] + s * d1[i]) - (OA[m, i] + t * d2[i])
             gap = math.hypot(math.hypot(v[0], v[1]), v[2])
