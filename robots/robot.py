@@ -281,6 +281,13 @@ class Robot:
         _point_jacobians(self._cross, self._jlin, self._support, idx, pts, out)
         return out
 
+    def joint_jacobians(self) -> np.ndarray:
+        """After ``update``: (6, nv) joint Jacobians, Pinocchio's WORLD frame: column j is joint
+        j's unit twist, rows 0-2 the velocity of the point at the world origin (m/s per rad/s,
+        or per m/s for a prismatic joint), rows 3-5 the angular velocity (rad/s per rad/s). A
+        live view; do not write to it."""
+        return self._J
+
     def point_jacobian_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """After ``update``: what :func:`point_jacobian_into` reads, for compiled callers that
         build point Jacobians themselves: the cross-product table (3, 3 nv), the linear part

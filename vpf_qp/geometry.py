@@ -374,6 +374,13 @@ class ObstacleSet:
             self.source,
         )
 
+    def subset(self, rows: np.ndarray) -> ObstacleSet:
+        """The rows ``rows`` (indices into this set) as a set of their own, in that order."""
+        rows = np.asarray(rows, dtype=np.intp)
+        return ObstacleSet._from_validated(
+            self.a[rows], self.b[rows], self.radius[rows], self.velocity_a[rows], self.velocity_b[rows], self.source[rows]
+        )
+
     def velocity_at(self, t) -> np.ndarray:
         """Velocity (m/s, world) of the axis point at segment parameter ``t``.
 

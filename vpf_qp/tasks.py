@@ -63,9 +63,14 @@ def damping(nv: int, weight: float) -> CostTerm:
     return CostTerm(None, np.zeros(nv), weight)
 
 
+def joint_velocity(reference: np.ndarray, weight: float) -> CostTerm:
+    """``weight * ||dq - reference||^2``: track a joint velocity ``reference`` (nv,) rad/s."""
+    return CostTerm(None, reference, weight)
+
+
 def smoothness(dq_prev: np.ndarray, weight: float) -> CostTerm:
     """``weight * ||dq - dq_prev||^2``: favours small changes of the command between steps."""
-    return CostTerm(None, dq_prev, weight)
+    return joint_velocity(dq_prev, weight)
 
 
 def null_space_posture(
