@@ -105,4 +105,5 @@ nav:
           - vpf_qp.tasks: api/tasks.md
           - vpf_qp.limits: api/limits.md
           - vpf_qp.qp: api/qp.md
+          - vpf_qp.escape: api/escape.md
           - vpf_qp.validation: api/validation.md

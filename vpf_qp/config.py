@@ -131,6 +131,20 @@ class PlannerConfig:
       frames are lost, and an arm braked in its path is struck (safety suite: ur5 279, jaco2 477,
       docs/safety_results.md). 0.1 m/s: above the 0.08 m/s jitter of a person standing still
       (``TrackerConfig.acceleration_noise``), whom a protective stop should not flee.
+    * ``escape_horizon`` -- s: the escape look-ahead (:mod:`vpf_qp.escape`; QP backends, with a
+      moving obstacle in ``predictive_reach``, not while the tracker is stale). Each QP answer
+      is played forward, held a step and then braked to rest, against the obstacles in reach
+      moving on at their present velocities; if that comes within ``d_safe`` over the horizon, a
+      sampled search looks for a command sequence that does not, and the QP tracks its next
+      command under the same rows and bounds (mode ``"escape"``). The distance rows bound the
+      closing speed along each pair's normal only, and a hand that keeps reaching along that
+      line catches an arm retreating along it; the escape may go sideways first. 1.2 s: on the
+      screen of the safety suite's breaches it saved more than 0.8 s (5 of 89 against 2) and
+      as many arrivals (docs/safety_results.md). 0 turns it off.
+    * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
+      roll-outs model the next horizon, they are not the command.
+    * ``escape_samples``, ``escape_rounds`` -- sequences per round (64) and rounds (3) of the
+      search, which stops at the first round that finds an escape.
     * ``position_limit_gain`` -- fraction (0, 1] of the distance to a joint limit that one step
       may cover.
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
@@ -199,6 +213,10 @@ class PlannerConfig:
     yield_horizon: float = 5.0
     yield_uncertainty: float = 0.3
     stale_approach_speed: float = 0.1
+    escape_horizon: float = 1.2
+    escape_period: float = 0.04
+    escape_samples: int = 64
+    escape_rounds: int = 3
     w_damping: float = 1e-4
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
@@ -221,19 +239,19 @@ class PlannerConfig:
     def __post_init__(self) -> None:
         positive = (
             "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max pinv_cutoff "
-            "d_influence predictive_reach yield_horizon damper_gain position_limit_gain slack_weight stagnation_ratio "
+            "d_influence predictive_reach yield_horizon escape_period damper_gain position_limit_gain slack_weight stagnation_ratio "
             "oscillation_hysteresis detour_a_max detour_j_max target_move_threshold detour_tracking_gain goal_tolerance goal_rot_tolerance"
         ).split()
         for name in positive:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty stale_approach_speed d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed escape_horizon d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number >= 0, got {value!r}")
-        for name in ("lookahead_steps", "repulsion_appearances", "oscillation_window", "stagnation_steps"):
+        for name in ("lookahead_steps", "repulsion_appearances", "oscillation_window", "stagnation_steps", "escape_samples", "escape_rounds"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"PlannerConfig.{name}: expected an integer >= 1, got {value!r}")

@@ -24,6 +24,7 @@ from . import fields, qp, solvers, tasks
 from .config import PlannerConfig
 from .distance import capsule_distances
 from .errors import InputError, UnknownNameError
+from .escape import ChainMotion, EscapePlan, EscapeSearch
 from .detour import Detour, make_detour
 from .geometry import HumanArm, pack_obstacles
 from .limits import (
@@ -83,7 +84,10 @@ class StepInfo:
       than ``stale_approach_speed``: QP backends then keep evading it, within every limit),
       ``"ssm_stop"`` (a person is closer than
       even a stopped robot's protective distance: the task is halted, IEC 60204-1 category 2,
-      while avoidance and the distance rows still act).
+      while avoidance and the distance rows still act), ``"escape"`` (the fields' answer,
+      held and then braked, would come within ``d_safe`` of a moving obstacle over
+      ``escape_horizon`` at its present velocity: the command tracks the escape look-ahead's
+      plan instead, under the same rows and bounds, :mod:`vpf_qp.escape`).
     * ``min_distance``: smallest link-to-obstacle surface distance (m), inf without obstacles.
     * ``repulsion_active``: a repulsive velocity acted this step; ``repulsion_links`` the link
       capsules used as control points and ``repulsion_speeds`` their speeds (m/s).
@@ -105,6 +109,8 @@ class StepInfo:
       ``"tracker_stale"``, ``"overrun"`` (the step took longer than ``time_budget``).
       :attr:`Planner.fault_counts` counts them since the planner was built.
     * ``tracker_age`` (s) since the tracker's newest frame (None without a tracker).
+    * ``escape_margin`` (m): in mode ``"escape"``, the plan's least predicted distance less
+      ``d_safe`` over the horizon (>= 0); None otherwise.
     * ``separation`` (m) to the nearest person, ``protective_distance`` S_p (m) and ``ssm_scale``
       (0..1, the factor on the task speed) of speed and separation monitoring (None, None, 1
       without it).
@@ -136,6 +142,7 @@ class StepInfo:
     separation: float | None = None
     protective_distance: float | None = None
     ssm_scale: float = 1.0
+    escape_margin: float | None = None
     faults: tuple[str, ...] = ()
 
 
@@ -268,6 +275,14 @@ class Planner:
         # on the capsules of the last link: a proximal link repelled near the goal is no
         # oscillation a detour of the hand could cure.
         self._ee_capsules = np.flatnonzero(np.asarray(robot.capsule_link) == np.max(robot.capsule_link))
+        self._escape = None
+        if self.config.escape_horizon > 0.0 and self.backend.kind != "pseudo_inverse":
+            ChainMotion.of(robot)  # refuses an arm that is not a serial chain, here rather than mid-run
+            self._escape = EscapeSearch(
+                robot, horizon=self.config.escape_horizon, period=self.config.escape_period,
+                samples=self.config.escape_samples, rounds=self.config.escape_rounds, dq_max=robot.dq_max,
+                ddq_max=self.ddq_max, d_safe=self.config.d_safe,
+            )
         self.reset()
 
     def reset(self) -> None:
@@ -275,6 +290,8 @@ class Planner:
         self._state = _State(dq_prev=np.zeros(self.robot.nv))
         self._monitor.reset()
         self._last_problem = None
+        if self._escape is not None:
+            self._escape.reset()
 
     @property
     def last_problem(self) -> qpsolvers.Problem | None:
@@ -358,6 +375,13 @@ class Planner:
                 mode = "ssm_stop"
 
         result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace)
+        escape = None
+        if self._escape is not None and not stale and obstacle_set.moving and pairs.distance.size:
+            escape = self._escape_plan(q, result.dq, dt, obstacle_set, pairs)
+            if escape is not None:
+                mode = "escape"
+                result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal,
+                                       self._qp_workspace, escape.command)
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         self._last_problem = result.problem
         if stale:
@@ -388,7 +412,7 @@ class Planner:
         arrived = goal_distance <= config.goal_tolerance and goal_angle <= config.goal_rot_tolerance
         if resolution.fallback == "brake":
             mode = "brake"
-        elif arrived and mode not in ("protective_stop", "ssm_stop"):
+        elif arrived and mode not in ("protective_stop", "ssm_stop", "escape"):
             mode = "arrived"
         detour = state.detour
         info = StepInfo(
@@ -418,6 +442,7 @@ class Planner:
             separation=separation,
             protective_distance=protective,
             ssm_scale=ssm_scale,
+            escape_margin=None if escape is None else escape.margin,
             faults=faults,
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
@@ -476,13 +501,15 @@ class Planner:
         return pairs
 
     def _resolve(
-        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace
+        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace,
+        escape_command: np.ndarray | None = None,
     ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
         ``pair_distance`` is the pairs' distance now, or as the look-ahead predicts it; the
         Jacobians, normals and obstacle velocities are the step's own. The QP is composed in
-        ``workspace``.
+        ``workspace``. With an ``escape_command`` (nv,) rad/s (QP backends), the cost is that
+        command alone: the QP finds the command nearest to it under the same rows and bounds.
         """
         config = self.config
         repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
@@ -499,9 +526,12 @@ class Planner:
         bounds, relaxed = self._joint_bounds(q, dq_prev, dt)
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
-        terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
         yielding = None
-        if config.w_yield > 0.0 and pair_distance.size:
+        if escape_command is not None:
+            terms = [tasks.joint_velocity(escape_command, 1.0)]
+        else:
+            terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
+        if config.w_yield > 0.0 and pair_distance.size and escape_command is None:
             closing = pairs.approach
             if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
                 closing = fields.expected_closing_speed(closing, config.yield_uncertainty * self._tracked[pairs.obstacles])
@@ -514,6 +544,25 @@ class Planner:
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding)
+
+    def _escape_plan(self, q, dq, dt, obstacle_set, pairs: Pairs) -> EscapePlan | None:
+        """The escape look-ahead's plan when the answer ``dq`` (rad/s), held and then braked,
+        comes within ``d_safe`` of a moving obstacle in reach over the horizon; None when it does
+        not, or when the search finds no sequence that keeps ``d_safe``. One step of look-ahead
+        cannot see that braking along the normal is caught: this plays the answer over a
+        horizon. Only the obstacles of the pairs take part: the cost grows with their number."""
+        nearby = obstacle_set.subset(np.unique(pairs.obstacles))
+        if not nearby.moving:
+            return None
+        chain = ChainMotion.of(self.robot)
+        incumbent = self._escape.check(chain, q, dq, nearby)
+        if incumbent >= self._escape.ticks:
+            return None
+        plan = self._escape.plan(chain, q, self._state.dq_prev, dt, nearby, incumbent)
+        # Without an escape in hand the QP's own retreat (repulsion, yield, rows: every joint
+        # along the normals) stays. Taking the longest-lasting plan instead saved more breaches
+        # but deepened unavoidable contacts and cost arrivals (docs/safety_results.md).
+        return plan if plan is not None and plan.escapes else None
 
     def _joint_bounds(self, q, dq_prev, dt) -> tuple[Bounds, np.ndarray]:
         """The joint velocity bounds (rad/s) at ``q`` after ``dq_prev``: acceleration, then

@@ -1,0 +1,232 @@
+"""The escape look-ahead (vpf_qp.escape) and the planner's use of it."""
+
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import vpf_qp
+from vpf_qp.config import PlannerConfig
+from vpf_qp.distance import capsule_distances
+from vpf_qp.errors import ConfigError
+from vpf_qp.escape import ChainMotion, EscapeSearch, Sequences, rollouts, score
+from vpf_qp.geometry import Sphere, pack_obstacles
+from vpf_qp.robots import load_robot
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import safety  # noqa: E402
+
+ROBOTS = ("mico2", "jaco2", "panda", "ur5")
+D_SAFE = 0.05
+
+
+@pytest.fixture(scope="module", params=ROBOTS)
+def robot(request):
+    return load_robot(request.param)
+
+
+def _configuration(robot, rng):
+    """A configuration well inside the limits (a roll-out may move 0.5 rad either way)."""
+    lower, upper = np.maximum(robot.q_lower, -np.pi), np.minimum(robot.q_upper, np.pi)
+    inset = 0.1 * (upper - lower)
+    return rng.uniform(lower + inset, upper - inset)
+
+
+def test_the_chain_motion_is_the_forward_kinematics(robot):
+    """Products of exponentials of the twists at q give the capsules Pinocchio gives at q + delta."""
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        q, delta = _configuration(robot, rng), rng.uniform(-0.6, 0.6, robot.nv)
+        robot.update(q)
+        A, B = ChainMotion.of(robot).ends_at(delta)
+        robot.update(q + delta)
+        A_true, B_true, _ = robot.capsule_segments()
+        np.testing.assert_allclose(A, A_true, atol=1e-9)
+        np.testing.assert_allclose(B, B_true, atol=1e-9)
+
+
+def _commands(start, target, switch, ddq, period, ticks):
+    """The family's commands, tick by tick (the specification of Sequences, in Python)."""
+    u, out = start.copy(), []
+    for tick in range(1, ticks + 1):
+        goal = np.where((tick - 1) * period < switch, target, 0.0)
+        u = np.clip(goal, u - ddq * period, u + ddq * period)
+        out.append(u.copy())
+    return out
+
+
+def _reference(robot, q, start, target, switch, ddq, period, ticks, obstacles):
+    """(lasted, margin) of one sequence by forward kinematics and the planner's own distances."""
+    offset, lasted, margin = np.zeros(robot.nv), 0, np.inf
+    for tick, u in enumerate(_commands(start, target, switch, ddq, period, ticks), start=1):
+        offset = offset + u * period
+        if np.any(q + offset < robot.q_lower) or np.any(q + offset > robot.q_upper):
+            return lasted, -np.inf
+        robot.update(q + offset)
+        gap = capsule_distances(*robot.capsule_segments(), obstacles.advanced(tick * period)).distance.min() - D_SAFE
+        margin = min(margin, gap)
+        if gap < 0.0:
+            return lasted, margin
+        lasted += 1
+    return lasted, margin
+
+
+def test_rollouts_are_the_closed_loop_they_model(robot):
+    """For random sequences against a sphere moving at the arm, the compiled roll-outs give the
+    ticks kept and the margin that forward kinematics and capsule_distances give."""
+    rng = np.random.default_rng(2)
+    ddq, period, ticks = np.full(robot.nv, 2.0), 0.04, 20
+    for _ in range(4):
+        q = _configuration(robot, rng)
+        robot.update(q)
+        chain = ChainMotion.of(robot)
+        A, B, _ = robot.capsule_segments()
+        near = (A[-1] + B[-1]) / 2.0
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        ball = Sphere(near + 0.45 * direction, 0.05, velocity=-0.8 * direction)
+        obstacles = pack_obstacles([ball])
+        n = 12
+        start = rng.uniform(-0.5, 0.5, (n, robot.nv))
+        target = rng.uniform(-1.0, 1.0, (n, robot.nv)) * robot.dq_max
+        switch = rng.uniform(0.0, ticks * period, (n, robot.nv))
+        lasted, margin, _ = rollouts(chain, q, robot.q_lower, robot.q_upper, Sequences(start, target, switch), ddq, period,
+                                     ticks, obstacles, D_SAFE)
+        for i in range(n):
+            want_lasted, want_margin = _reference(robot, q, start[i], target[i], switch[i], ddq, period, ticks, obstacles)
+            assert lasted[i] == want_lasted
+            assert margin[i] == pytest.approx(want_margin, abs=1e-9)
+
+
+def test_a_position_limit_ends_a_sequence():
+    robot = load_robot("panda")
+    q = robot.q_home.copy()
+    q[3] = robot.q_upper[3] - 0.01
+    robot.update(q)
+    chain = ChainMotion.of(robot)
+    target = np.zeros((1, robot.nv))
+    target[0, 3] = robot.dq_max[3]
+    far = pack_obstacles([Sphere(np.array([5.0, 5.0, 5.0]), 0.1)])
+    lasted, margin, _ = rollouts(chain, q, robot.q_lower, robot.q_upper, Sequences(np.zeros((1, robot.nv)), target,
+                              np.full((1, robot.nv), 1.0)), np.full(robot.nv, 2.0), 0.04, 20, far, D_SAFE)
+    assert lasted[0] < 20 and margin[0] == -np.inf
+
+
+def test_escapes_rank_first_by_least_travel_and_the_rest_by_ticks_then_margin():
+    def rank(lasted, margin, travel=0.0):
+        return score(np.array([lasted]), np.array([margin]), np.array([travel]), ticks=5)[0]
+    assert rank(5, 0.0, travel=1e9) > rank(4, 1e9)  # any escape beats any non-escape
+    assert rank(5, 0.0, travel=0.1) > rank(5, 0.5, travel=0.2)  # the least travel, whatever the margin
+    assert rank(3, -1e9) > rank(2, 1e9)  # a tick outweighs any margin
+    assert rank(2, 0.2) > rank(2, 0.1)
+
+
+def _search(robot, **overrides):
+    options = dict(horizon=0.8, period=0.04, samples=64, rounds=3, dq_max=robot.dq_max, ddq_max=np.full(robot.nv, 2.0),
+                   d_safe=D_SAFE)
+    return EscapeSearch(robot, **{**options, **overrides})
+
+
+def _hand_at_the_end_effector(robot, q, speed=0.6, gap=0.3):
+    """A ball coming straight at the arm's last capsule, ``gap`` (m) from it."""
+    robot.update(q)
+    A, B, R = robot.capsule_segments()
+    tip = B[-1]
+    out = tip - robot.model.jointPlacements[1].translation
+    out /= np.linalg.norm(out)
+    return pack_obstacles([Sphere(tip + (gap + R[-1] + 0.05) * out, 0.05, velocity=-speed * out)])
+
+
+def test_the_search_finds_an_escape_where_braking_does_not(robot):
+    rng = np.random.default_rng(3)
+    search = _search(robot)
+    dq_prev = np.zeros(robot.nv)
+    found = 0
+    for _ in range(3):
+        q = _configuration(robot, rng)
+        obstacles = _hand_at_the_end_effector(robot, q)
+        robot.update(q)
+        chain = ChainMotion.of(robot)
+        braking = search.check(chain, q, dq_prev, obstacles)
+        if braking >= search.ticks:
+            continue
+        plan = search.plan(chain, q, dq_prev, 0.02, obstacles, braking)
+        assert plan is not None
+        # The command is the plan's first step: within one acceleration step of dq_prev and the speed limits.
+        assert np.all(np.abs(plan.command - dq_prev) <= 2.0 * 0.02 + 1e-12)
+        assert np.all(np.abs(plan.command) <= robot.dq_max + 1e-12)
+        found += plan.escapes
+    assert found >= 1
+
+
+def test_the_search_is_reproducible_and_yields_to_a_better_incumbent():
+    robot = load_robot("mico2")
+    search = _search(robot)
+    q = robot.q_home.copy()
+    obstacles = _hand_at_the_end_effector(robot, q)
+    robot.update(q)
+    chain = ChainMotion.of(robot)
+    first = search.plan(chain, q, np.zeros(robot.nv), 0.02, obstacles)
+    search.reset()
+    again = search.plan(chain, q, np.zeros(robot.nv), 0.02, obstacles)
+    np.testing.assert_array_equal(first.command, again.command)
+    assert search.plan(chain, q, np.zeros(robot.nv), 0.02, obstacles, incumbent=search.ticks + 1.0) is None
+
+
+def test_a_branching_arm_is_refused():
+    fake = types.SimpleNamespace(
+        name="tree", nv=2, capsule_link=np.array([0, 1]),
+        point_jacobian_tables=lambda: (None, None, np.array([[1.0, 0.0], [0.0, 1.0]])),  # link 1 not moved by joint 0
+    )
+    with pytest.raises(ConfigError, match="serial chain"):
+        ChainMotion.of(fake)
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan")])
+def test_the_escape_parameters_are_validated(value):
+    with pytest.raises(ConfigError, match="escape_horizon"):
+        PlannerConfig(escape_horizon=value)
+    with pytest.raises(ConfigError, match="escape_samples"):
+        PlannerConfig(escape_samples=0)
+
+
+def _run(robot_name, seed, **config):
+    robot = load_robot(robot_name)
+    planner = safety.make_planner(robot, "qp_ssm")
+    if config:
+        planner = vpf_qp.Planner(robot, planner.config.replace(**config), solver=planner.solver, field=planner.field,
+                                 tracker=planner.tracker, ssm=planner.ssm)
+    record = safety.Record()
+    run = safety.run_case(robot, planner, safety.draw_case(robot, seed), "qp_ssm", judge="none", record=record)
+    return run, record, planner
+
+
+def test_the_escape_saves_a_reach_that_the_one_step_qp_loses():
+    """mico2 258 of the safety suite (a fast reach, docs/safety_results.md): without the
+    look-ahead the arm is caught 5 mm from the hand; with it the run keeps d_safe."""
+    without, _, _ = _run("mico2", 258, escape_horizon=0.0)
+    run, record, planner = _run("mico2", 258)
+    assert without.breach and not run.breach
+    assert "escape" in record.mode
+    # Every command of the run, the escapes' included, keeps the acceleration and velocity limits.
+    commands = np.array([dq for _, dq in record.state])
+    ddq = planner.ddq_max * safety.DT * (1 + 1e-6) + 1e-9
+    assert np.all(np.abs(np.diff(commands, axis=0)) <= ddq)
+    assert np.all(np.abs(commands) <= planner.robot.dq_max * (1 + 1e-6) + 1e-9)
+
+
+def test_the_pseudo_inverse_and_static_scenes_never_escape():
+    robot = load_robot("mico2")
+    assert vpf_qp.Planner(robot, solver="pinv")._escape is None
+    planner = vpf_qp.Planner(robot)
+    q = robot.q_home.copy()
+    robot.update(q)
+    A, B, _ = robot.capsule_segments()
+    wall = Sphere(B[-1] + np.array([0.0, 0.0, 0.12]), 0.05)  # near, and still
+    goal = robot.ee_position(q) + np.array([0.0, 0.0, 0.2])
+    for _ in range(50):
+        step = planner.step(q, goal, [wall], dt=0.02)
+        assert step.info.mode != "escape"
+        q = q + step.dq * 0.02

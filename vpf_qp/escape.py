@@ -1,0 +1,289 @@
+"""Escape look-ahead: can the arm still get clear of where the obstacles are going?
+
+The QP looks one step ahead: its distance rows bound each pair's closing speed by what the arm
+can still cancel *along that pair's normal*. Against a hand that keeps reaching along the line
+to the arm, a retreat along that line is caught (the hand is faster), while the escape moves
+the arm sideways out of the line first (safety suite, jaco2 289 in docs/safety_results.md). No
+per-step rule finds that: it needs a horizon.
+
+This module gives one. Each step, the planner's QP answer is *checked*: held for a step and then
+braked to rest as hard as the limits allow, does the arm keep ``d_safe`` from every obstacle
+moving at its present velocity over the horizon? If it does, the answer stands (braking is
+always there to fall back on, and the next step checks again). If it does not, a sampled search
+looks for a command sequence that does (:class:`EscapeSearch`), and the planner's QP then tracks
+that sequence's next command under its hard rows and bounds.
+
+The sequences are those of the safety suite's witness search: each joint moves its command
+towards a target velocity at its acceleration limit until a switch time, then brakes to rest.
+Every sequence keeps the velocity and acceleration limits by construction; a position limit
+ends it as a failure. The roll-outs move the link capsules exactly (products of exponentials of
+the joint twists at ``q``, :class:`ChainMotion`), not by a linearisation, and run compiled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .distance import segment_distance
+from .errors import ConfigError
+from .geometry import ObstacleSet
+
+
+@dataclass(frozen=True)
+class ChainMotion:
+    """A serial arm at ``q`` as what the roll-outs move.
+
+    ``axes``, ``origins`` (nv, 3): each joint's unit axis and a point on it (world, m) at ``q``;
+    ``prismatic`` (nv,) bool (a prismatic joint's axis is its direction of travel);
+    ``ends`` (2K, 3): the capsule axis end points at ``q`` (m), A's then B's; ``capsule_joint``
+    (K,): the last joint that moves each capsule; ``radius`` (K,) m. By the product of
+    exponentials, the configuration ``q + delta`` moves a point of link l by
+    ``exp(xi_0 delta_0) ... exp(xi_l delta_l)``, xi_j joint j's twist at ``q``.
+    """
+
+    axes: np.ndarray
+    origins: np.ndarray
+    prismatic: np.ndarray
+    ends: np.ndarray
+    capsule_joint: np.ndarray
+    radius: np.ndarray
+
+    @classmethod
+    def of(cls, robot) -> ChainMotion:
+        """The arm as the last ``robot.update`` left it. Raises :class:`ConfigError` unless every
+        capsule moves with the joints 0..l of a serial chain."""
+        nv = robot.nv
+        _, _, support = robot.point_jacobian_tables()
+        link = np.asarray(robot.capsule_link)
+        if not np.array_equal(support > 0, np.arange(nv)[None, :] <= link[:, None]):
+            raise ConfigError(f"{robot.name}: the escape look-ahead needs a serial chain (capsule k moved by joints 0..k's link)")
+        twists = robot.joint_jacobians()
+        linear, angular = twists[:3].T, twists[3:].T
+        spin = np.linalg.norm(angular, axis=1)
+        prismatic = spin < 1e-9
+        axes = np.where(prismatic[:, None], linear, angular / np.where(prismatic, 1.0, spin)[:, None])
+        # A revolute joint's twist (v, w) has v = -w x c for any c on its axis.
+        origins = np.where(prismatic[:, None], 0.0, np.cross(angular, linear) / np.where(prismatic, 1.0, spin**2)[:, None])
+        A, B, radius = robot.capsule_segments()
+        return cls(axes, origins, prismatic, np.concatenate((A, B)), link.astype(np.intp), np.array(radius, dtype=float))
+
+    def ends_at(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The capsule axes' end points A, B (K, 3) m at ``q + delta`` (``delta`` (nv,) rad)."""
+        nv, k = len(self.axes), len(self.radius)
+        points = np.empty((2 * k, 3))
+        _move_ends(self.axes, self.origins, self.prismatic, self.ends, self.capsule_joint, np.asarray(delta, dtype=float),
+                   np.empty((nv, 3, 3)), np.empty((nv, 3)), np.empty((3, 3)), np.empty(3), points)
+        return points[:k], points[k:]
+
+
+@dataclass(frozen=True)
+class Sequences:
+    """A family of command sequences (:func:`rollouts`): from ``start`` (N, nv) rad/s, each
+    joint moves its command towards ``target`` (N, nv) rad/s by at most its acceleration limit
+    times the period, until ``switch`` (N, nv) s, then towards 0."""
+
+    start: np.ndarray
+    target: np.ndarray
+    switch: np.ndarray
+
+    def first_command(self, index: int, dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float) -> np.ndarray:
+        """Sequence ``index``'s command after one control step of ``dt`` s from ``dq_prev``."""
+        goal = np.where(self.switch[index] > 0.0, self.target[index], 0.0)
+        return np.clip(goal, dq_prev - ddq_max * dt, dq_prev + ddq_max * dt)
+
+
+def rollouts(chain: ChainMotion, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, sequences: Sequences,
+             ddq_max: np.ndarray, period: float, ticks: int, obstacles: ObstacleSet, d_safe: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Play each sequence for ``ticks`` periods of ``period`` s from ``q`` against the obstacles
+    moving at their present velocities. A sequence stops at its first failing tick: a pair
+    closer than ``d_safe`` or a joint past its position limit.
+
+    Returns, per sequence (N,): the ticks kept, from the first on (it escapes when it keeps all
+    ``ticks``); the least pair distance less ``d_safe`` over the ticks played (m, -inf past a
+    position limit); the joint travel, the norm of its offset from ``q`` at the last tick played
+    (rad)."""
+    n = sequences.target.shape[0]
+    lasted, margin, travel = np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n)
+    _rollouts(q, q_lower, q_upper, sequences.start, sequences.target, sequences.switch, ddq_max * period, period, ticks,
+              chain.axes, chain.origins, chain.prismatic, chain.ends, chain.capsule_joint, chain.radius,
+              obstacles.a, obstacles.b, obstacles.velocity_a, obstacles.velocity_b, obstacles.radius, d_safe, lasted, margin, travel)
+    return lasted, margin, travel
+
+
+@numba.njit(cache=True, nogil=True)
+def _rollouts(q, q_lower, q_upper, start, target, switch, step, period, ticks, axes, origins, prismatic, ends, capsule_joint,
+              radius, oa, ob, va, vb, obstacle_radius, d_safe, lasted, margin, travel) -> None:
+    n_seq, nv = target.shape
+    k_caps, m_obs = radius.shape[0], obstacle_radius.shape[0]
+    u, offset = np.empty(nv), np.empty(nv)
+    rot, trans = np.empty((nv, 3, 3)), np.empty((nv, 3))  # joint j's cumulative motion exp(xi_0 d_0)...exp(xi_j d_j)
+    e_rot, e_trans = np.empty((3, 3)), np.empty(3)
+    points = np.empty((2 * k_caps, 3))
+    pa, pb = np.empty((m_obs, 3)), np.empty((m_obs, 3))
+    for n in range(n_seq):
+        u[:] = start[n]
+        offset[:] = 0.0
+        for tick in range(1, ticks + 1):
+            within = True
+            for j in range(nv):
+                goal = target[n, j] if (tick - 1) * period < switch[n, j] else 0.0
+                u[j] = min(max(goal, u[j] - step[j]), u[j] + step[j])
+                offset[j] += u[j] * period
+                if not q_lower[j] <= q[j] + offset[j] <= q_upper[j]:
+                    within = False
+            if not within:
+                margin[n] = -np.inf
+                break
+            _move_ends(axes, origins, prismatic, ends, capsule_joint, offset, rot, trans, e_rot, e_trans, points)
+            time = tick * period
+            for m in range(m_obs):
+                for r in range(3):
+                    pa[m, r] = oa[m, r] + va[m, r] * time
+                    pb[m, r] = ob[m, r] + vb[m, r] * time
+            gap = np.inf
+            for k in range(k_caps):
+                for m in range(m_obs):
+                    d = segment_distance(points[k], points[k + k_caps], pa[m], pb[m]) - radius[k] - obstacle_radius[m] - d_safe
+                    gap = min(gap, d)
+            margin[n] = min(margin[n], gap)
+            if gap < 0.0:
+                break
+            lasted[n] += 1
+        travel[n] = math.sqrt(np.sum(offset * offset))
+
+
+@numba.njit(cache=True, nogil=True)
+def _move_ends(axes, origins, prismatic, ends, capsule_joint, offset, rot, trans, e_rot, e_trans, points) -> None:
+    """``points`` (2K, 3) = the capsule ends after the joint offsets ``offset`` (nv,), with
+    ``rot``, ``trans`` (nv, 3, 3), (nv, 3) and ``e_rot``, ``e_trans`` as workspace."""
+    nv, k_caps = offset.shape[0], capsule_joint.shape[0]
+    for j in range(nv):
+        _joint_motion(axes[j], origins[j], prismatic[j], offset[j], e_rot, e_trans)
+        if j == 0:
+            rot[0], trans[0] = e_rot, e_trans
+        else:  # (R, t) o (E, e) = (R E, R e + t)
+            for r in range(3):
+                for c in range(3):
+                    rot[j, r, c] = rot[j - 1, r, 0] * e_rot[0, c] + rot[j - 1, r, 1] * e_rot[1, c] + rot[j - 1, r, 2] * e_rot[2, c]
+                trans[j, r] = rot[j - 1, r, 0] * e_trans[0] + rot[j - 1, r, 1] * e_trans[1] + rot[j - 1, r, 2] * e_trans[2] + trans[j - 1, r]
+    for p in range(2 * k_caps):
+        j = capsule_joint[p % k_caps]
+        for r in range(3):
+            points[p, r] = rot[j, r, 0] * ends[p, 0] + rot[j, r, 1] * ends[p, 1] + rot[j, r, 2] * ends[p, 2] + trans[j, r]
+
+
+@numba.njit(cache=True, nogil=True)
+def _joint_motion(axis, origin, prismatic, angle, rot, trans) -> None:
+    """(rot, trans) = exp(xi angle): a rotation by ``angle`` about the line through ``origin``
+    along ``axis`` (Rodrigues), or a translation by ``angle`` along it for a prismatic joint."""
+    if prismatic:
+        for r in range(3):
+            for c in range(3):
+                rot[r, c] = 1.0 if r == c else 0.0
+            trans[r] = axis[r] * angle
+        return
+    s, c1 = math.sin(angle), 1.0 - math.cos(angle)
+    x, y, z = axis[0], axis[1], axis[2]
+    rot[0, 0], rot[0, 1], rot[0, 2] = 1.0 - c1 * (y * y + z * z), c1 * x * y - s * z, c1 * x * z + s * y
+    rot[1, 0], rot[1, 1], rot[1, 2] = c1 * x * y + s * z, 1.0 - c1 * (x * x + z * z), c1 * y * z - s * x
+    rot[2, 0], rot[2, 1], rot[2, 2] = c1 * x * z - s * y, c1 * y * z + s * x, 1.0 - c1 * (x * x + y * y)
+    for r in range(3):  # about the line through the origin: p -> R (p - o) + o
+        trans[r] = origin[r] - (rot[r, 0] * origin[0] + rot[r, 1] * origin[1] + rot[r, 2] * origin[2])
+
+
+def score(lasted: np.ndarray, margin: np.ndarray, travel: np.ndarray, ticks: int) -> np.ndarray:
+    """Ranks roll-outs of ``ticks`` ticks. An escape (all ticks kept) outranks every other, and
+    among escapes the least joint ``travel`` (rad) ranks first: the arm gives way no more than
+    the prediction asks, so the task resumes sooner. The others rank by the ticks kept, then
+    by the larger ``margin`` (m). ``tanh / 4`` lies in [-1/4, 1/4] (it saturates in floating
+    point), so a tick always outweighs any margin."""
+    escaped = lasted == ticks
+    return np.where(escaped, ticks + 0.5 - 0.25 * np.tanh(travel), lasted + 0.25 * np.tanh(np.maximum(margin, -1e6)))
+
+
+@dataclass(frozen=True)
+class EscapePlan:
+    """What :meth:`EscapeSearch.plan` found: ``command`` (nv,) rad/s, its sequence's next
+    command (within the acceleration and velocity limits); ``escapes`` whether that sequence
+    keeps ``d_safe`` over the whole horizon (else it is the one that lasts longest, then
+    breaches least); ``margin`` its least predicted distance less ``d_safe`` (m)."""
+
+    command: np.ndarray
+    escapes: bool
+    margin: float
+
+
+class EscapeSearch:
+    """The escape look-ahead of one planner (see the module's docstring).
+
+    ``horizon`` s, ``period`` s (the roll-outs' tick), ``samples`` sequences per round and
+    ``rounds`` (a cross-entropy search: random targets first, then rounds drawn around the best
+    eighth); ``dq_max``, ``ddq_max`` (nv,) the joint velocity and acceleration limits (rad/s,
+    rad/s^2). Holds its random generator (seeded, restarted by :meth:`reset`, so a run is
+    reproducible) and the last plan, which seeds the next step's search.
+    """
+
+    def __init__(self, robot, *, horizon: float, period: float, samples: int, rounds: int, dq_max: np.ndarray,
+                 ddq_max: np.ndarray, d_safe: float, seed: int = 0) -> None:
+        self.robot = robot
+        self.ticks = max(int(math.ceil(horizon / period - 1e-9)), 1)
+        self.period, self.samples, self.rounds, self.d_safe, self.seed = period, samples, rounds, d_safe, seed
+        self.dq_max, self.ddq_max = np.asarray(dq_max, dtype=float), np.asarray(ddq_max, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.default_rng(self.seed)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None  # (target, switch) of the last plan
+
+    def _play(self, chain: ChainMotion, q: np.ndarray, sequences: Sequences, obstacles: ObstacleSet):
+        return rollouts(chain, q, self.robot.q_lower, self.robot.q_upper, sequences, self.ddq_max, self.period, self.ticks,
+                        obstacles, self.d_safe)
+
+    def check(self, chain: ChainMotion, q: np.ndarray, dq: np.ndarray, obstacles: ObstacleSet) -> float:
+        """The :func:`score` of the command ``dq`` (rad/s) held and then braked to rest as hard
+        as the limits allow; it keeps ``d_safe`` over the horizon when above :attr:`ticks`.
+        A clear check forgets the last plan: the next escape starts afresh."""
+        nv = self.robot.nv
+        brake = Sequences(dq[None, :], np.zeros((1, nv)), np.zeros((1, nv)))
+        lasted, margin, travel = self._play(chain, q, brake, obstacles)
+        if lasted[0] == self.ticks:
+            self._last = None
+        return float(score(lasted, margin, travel, self.ticks)[0])
+
+    def plan(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float, obstacles: ObstacleSet,
+             incumbent: float = -np.inf) -> EscapePlan | None:
+        """Search for the sequence from the last command ``dq_prev`` (rad/s) that keeps the
+        arm at ``q`` (rad) clear of the obstacles longest, with the largest margin; None when
+        none scores above ``incumbent`` (the :meth:`check` of the command it would replace).
+        The last plan, shifted by the step ``dt`` (s), competes in the first round."""
+        rng, nv, samples, horizon = self._rng, self.robot.nv, self.samples, self.ticks * self.period
+        dq_max = self.dq_max
+        full = rng.choice((-1.0, 0.0, 1.0), (samples, nv), p=(0.4, 0.2, 0.4)) * dq_max
+        target = np.where(rng.random((samples, nv)) < 0.3, rng.uniform(-1.0, 1.0, (samples, nv)) * dq_max, full)
+        switch = rng.uniform(0.0, horizon, (samples, nv))
+        if self._last is not None:
+            target[0], switch[0] = self._last[0], np.maximum(self._last[1] - dt, 0.0)
+        start = np.broadcast_to(dq_prev, (samples, nv))
+        best, best_target, best_switch, best_lasted, best_margin = incumbent, None, None, 0, -np.inf
+        for round_ in range(self.rounds):
+            lasted, margin, travel = self._play(chain, q, Sequences(start, target, switch), obstacles)
+            ranks = score(lasted, margin, travel, self.ticks)
+            i = int(np.argmax(ranks))
+            if ranks[i] > best:
+                best, best_target, best_switch = ranks[i], target[i].copy(), switch[i].copy()
+                best_lasted, best_margin = int(lasted[i]), float(margin[i])
+            if best_lasted == self.ticks or round_ == self.rounds - 1:
+                break
+            elite = np.argsort(ranks)[-max(samples // 8, 2):]
+            target = np.clip(rng.normal(target[elite].mean(0), target[elite].std(0) + 0.05 * dq_max, (samples, nv)), -dq_max, dq_max)
+            switch = np.clip(rng.normal(switch[elite].mean(0), switch[elite].std(0) + self.period, (samples, nv)), 0.0, horizon)
+        if best_target is None:
+            return None
+        self._last = (best_target, best_switch)
+        chosen = Sequences(dq_prev[None, :], best_target[None, :], best_switch[None, :])
+        return EscapePlan(chosen.first_command(0, dq_prev, self.ddq_max, dt), best_lasted == self.ticks, best_margin)
