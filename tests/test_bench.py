@@ -96,6 +96,15 @@ def test_solver_comparison_script(tmp_path):
     assert "| daqp_native |" in text and "| proxsuite |" in text and (tmp_path / "solver_comparison.png").stat().st_size > 0
 
 
+def test_escape_timing_script(capsys):
+    module = _script("escape_timing")
+    module.main(["--samples", "6", "--robots", "mico2,ur5"])
+    text = capsys.readouterr().out
+    assert "| robot | nv | check median (µs) |" in text and "| mico2 | 6 |" in text and "| ur5 | 6 |" in text
+    row = module.measure("panda", 6, module.PlannerConfig())
+    assert row["searches"] >= 1 and row["search_median_us"] > row["check_median_us"] > 0
+
+
 def test_tracker_script(capsys):
     module = _script("tracker")
     module.main(["--seeds", "2"])
