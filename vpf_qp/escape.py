@@ -257,10 +257,12 @@ class EscapeSearch:
 
     def plan(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float, obstacles: ObstacleSet,
              incumbent: float = -np.inf) -> EscapePlan | None:
-        """Search for the sequence from the last command ``dq_prev`` (rad/s) that keeps the
-        arm at ``q`` (rad) clear of the obstacles longest, with the largest margin; None when
-        none scores above ``incumbent`` (the :meth:`check` of the command it would replace).
-        The last plan, shifted by the step ``dt`` (s), competes in the first round."""
+        """Search for the best sequence by :func:`score` from the last command ``dq_prev``
+        (rad/s) for the arm at ``q`` (rad): an escape with the least joint travel, else the one
+        that keeps the arm clear longest, then with the largest margin. None when none scores
+        above ``incumbent`` (the :meth:`check` of the command it would replace). The last plan,
+        shifted by the step ``dt`` (s), competes in the first round; the search stops at the
+        first round that finds an escape."""
         rng, nv, samples, horizon = self._rng, self.robot.nv, self.samples, self.ticks * self.period
         dq_max = self.dq_max
         full = rng.choice((-1.0, 0.0, 1.0), (samples, nv), p=(0.4, 0.2, 0.4)) * dq_max
