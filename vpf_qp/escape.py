@@ -60,7 +60,10 @@ class ChainMotion:
         _, _, support = robot.point_jacobian_tables()
         link = np.asarray(robot.capsule_link)
         if not np.array_equal(support > 0, np.arange(nv)[None, :] <= link[:, None]):
-            raise ConfigError(f"{robot.name}: the escape look-ahead needs a serial chain (capsule k moved by joints 0..k's link)")
+            raise ConfigError(
+                f"{robot.name}: the escape look-ahead needs a serial chain (each capsule moved by the joints up to its "
+                "link's); PlannerConfig(escape_horizon=0) turns it off"
+            )
         twists = robot.joint_jacobians()
         linear, angular = twists[:3].T, twists[3:].T
         spin = np.linalg.norm(angular, axis=1)
