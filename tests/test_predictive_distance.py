@@ -191,10 +191,11 @@ def test_the_arm_yields_to_a_slow_approach_that_the_hard_rows_let_pass(robot):
     """A sphere at 0.3 m/s from 0.5 m: slow enough that the braking bound does not bind beyond
     d_influence, so without the yield term the arm holds its pose until the damper acts; with
     it (the default) the link it comes at moves away (at about half the sphere's speed here: the
-    pose-holding task pulls back with the same weight)."""
+    pose-holding task pulls back with the same weight). The escape look-ahead is off in both: it
+    would move the arm on its own, from the sphere predicted 1.2 s ahead (tests/test_escape.py)."""
     d_influence = PlannerConfig().d_influence
-    yielding = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40)
-    still = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40, w_yield=0.0)
+    yielding = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40, escape_horizon=0.0)
+    still = _approach(robot, 0.5, speed=0.3, start=0.5, steps=40, w_yield=0.0, escape_horizon=0.0)
     far = [i for i, (gap, *_) in enumerate(still) if gap > d_influence + 0.05]
     assert len(far) >= 20
     assert all(abs(still[i][1]) < 1e-6 for i in far), "the hard rows alone already move the arm"
