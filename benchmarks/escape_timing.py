@@ -41,11 +41,10 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
     search = EscapeSearch(robot, horizon=config.escape_horizon, period=config.escape_period, samples=config.escape_samples,
                           rounds=config.escape_rounds, dq_max=robot.dq_max, ddq_max=ddq, d_safe=config.d_safe)
     rng = np.random.default_rng(seed)
-    lower, upper = np.maximum(robot.q_lower, -np.pi), np.minimum(robot.q_upper, np.pi)
     check_ns, plan_ns, escapes, searched = [], [], 0, 0
     dq = np.zeros(robot.nv)
     for _ in range(samples):
-        q = rng.uniform(lower + 0.1 * (upper - lower), upper - 0.1 * (upper - lower))
+        q = robot.random_configuration(rng, inset=0.1)  # room for the roll-outs' motion
         robot.update(q)
         obstacles = _hand(robot, rng)
         chain = ChainMotion.of(robot)

@@ -204,11 +204,16 @@ class Robot:
         """Index of the end-effector frame in ``model.frames``."""
         return self._ee_id
 
-    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        """Uniform inside the limits (rad); continuous joints uniform in [-pi, pi]."""
+    def random_configuration(self, rng: np.random.Generator, inset: float = 0.0) -> np.ndarray:
+        """Uniform inside the limits (rad); continuous joints uniform in [-pi, pi]. ``inset``, a
+        fraction in [0, 0.5), keeps that share of each joint's range clear at both ends: room
+        for a motion that starts there."""
+        if not 0.0 <= inset < 0.5:
+            raise InputError(f"inset: expected a fraction in [0, 0.5), got {inset!r}")
         lo = np.where(self.continuous, -np.pi, self.q_lower)
         hi = np.where(self.continuous, np.pi, self.q_upper)
-        return rng.uniform(lo, hi)
+        margin = inset * (hi - lo)
+        return rng.uniform(lo + margin, hi - margin)
 
     # -- per-cycle state -----------------------------------------------------------------
     def update(self, q, check: bool = True) -> None:

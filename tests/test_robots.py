@@ -39,6 +39,13 @@ def test_load_shapes_and_limits(name):
     for _ in range(20):
         q = r.random_configuration(rng)
         assert np.all((q >= r.q_lower) & (q <= r.q_upper)) and np.all(np.abs(q[r.continuous]) <= np.pi)
+    lo, hi = np.where(r.continuous, -np.pi, r.q_lower), np.where(r.continuous, np.pi, r.q_upper)
+    inset = np.array([r.random_configuration(rng, inset=0.2) for _ in range(200)])
+    assert np.all(inset >= lo + 0.2 * (hi - lo) - 1e-12) and np.all(inset <= hi - 0.2 * (hi - lo) + 1e-12)
+    assert np.all(inset.min(0) < lo + 0.3 * (hi - lo))  # still spread over the inner range
+    for bad in (-0.1, 0.5, float("nan")):
+        with pytest.raises(InputError, match="inset"):
+            r.random_configuration(rng, inset=bad)
 
 
 def test_robot_specific_facts():
