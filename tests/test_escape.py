@@ -11,7 +11,7 @@ import vpf_qp
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
-from vpf_qp.escape import ChainMotion, EscapeSearch, Sequences, rollouts, score
+from vpf_qp.escape import ChainMotion, EscapeSearch, Sequences, require_serial_chain, rollouts, score
 from vpf_qp.geometry import Sphere, pack_obstacles
 from vpf_qp.robots import load_robot
 
@@ -27,18 +27,11 @@ def robot(request):
     return load_robot(request.param)
 
 
-def _configuration(robot, rng):
-    """A configuration well inside the limits (a roll-out may move 0.5 rad either way)."""
-    lower, upper = np.maximum(robot.q_lower, -np.pi), np.minimum(robot.q_upper, np.pi)
-    inset = 0.1 * (upper - lower)
-    return rng.uniform(lower + inset, upper - inset)
-
-
 def test_the_chain_motion_is_the_forward_kinematics(robot):
     """Products of exponentials of the twists at q give the capsules Pinocchio gives at q + delta."""
     rng = np.random.default_rng(1)
     for _ in range(10):
-        q, delta = _configuration(robot, rng), rng.uniform(-0.6, 0.6, robot.nv)
+        q, delta = robot.random_configuration(rng, inset=0.1), rng.uniform(-0.6, 0.6, robot.nv)
         robot.update(q)
         A, B = ChainMotion.of(robot).ends_at(delta)
         robot.update(q + delta)
@@ -79,7 +72,7 @@ def test_rollouts_are_the_closed_loop_they_model(robot):
     rng = np.random.default_rng(2)
     ddq, period, ticks = np.full(robot.nv, 2.0), 0.04, 20
     for _ in range(4):
-        q = _configuration(robot, rng)
+        q = robot.random_configuration(rng, inset=0.1)
         robot.update(q)
         chain = ChainMotion.of(robot)
         A, B, _ = robot.capsule_segments()
@@ -145,7 +138,7 @@ def test_the_search_finds_an_escape_where_braking_does_not(robot):
     dq_prev = np.zeros(robot.nv)
     found = 0
     for _ in range(3):
-        q = _configuration(robot, rng)
+        q = robot.random_configuration(rng, inset=0.1)
         obstacles = _hand_at_the_end_effector(robot, q)
         robot.update(q)
         chain = ChainMotion.of(robot)
@@ -180,8 +173,9 @@ def test_a_branching_arm_is_refused():
         name="tree", nv=2, capsule_link=np.array([0, 1]),
         point_jacobian_tables=lambda: (None, None, np.array([[1.0, 0.0], [0.0, 1.0]])),  # link 1 not moved by joint 0
     )
-    with pytest.raises(ConfigError, match="serial chain"):
-        ChainMotion.of(fake)
+    for build in (ChainMotion.of, require_serial_chain):
+        with pytest.raises(ConfigError, match="serial chain"):
+            build(fake)
 
 
 @pytest.mark.parametrize("value", [-0.1, float("nan")])

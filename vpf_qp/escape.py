@@ -33,6 +33,18 @@ from .errors import ConfigError
 from .geometry import ObstacleSet
 
 
+def require_serial_chain(robot) -> None:
+    """Raise :class:`ConfigError` unless every capsule of ``robot`` moves with exactly the
+    joints 0..l of its link l: what :class:`ChainMotion`'s products of exponentials assume."""
+    _, _, support = robot.point_jacobian_tables()
+    link = np.asarray(robot.capsule_link)
+    if not np.array_equal(support > 0, np.arange(robot.nv)[None, :] <= link[:, None]):
+        raise ConfigError(
+            f"{robot.name}: the escape look-ahead needs a serial chain (each capsule moved by the joints up to its "
+            "link's); PlannerConfig(escape_horizon=0) turns it off"
+        )
+
+
 @dataclass(frozen=True)
 class ChainMotion:
     """A serial arm at ``q`` as what the roll-outs move.
@@ -56,14 +68,8 @@ class ChainMotion:
     def of(cls, robot) -> ChainMotion:
         """The arm as the last ``robot.update`` left it. Raises :class:`ConfigError` unless every
         capsule moves with the joints 0..l of a serial chain."""
-        nv = robot.nv
-        _, _, support = robot.point_jacobian_tables()
+        require_serial_chain(robot)
         link = np.asarray(robot.capsule_link)
-        if not np.array_equal(support > 0, np.arange(nv)[None, :] <= link[:, None]):
-            raise ConfigError(
-                f"{robot.name}: the escape look-ahead needs a serial chain (each capsule moved by the joints up to its "
-                "link's); PlannerConfig(escape_horizon=0) turns it off"
-            )
         twists = robot.joint_jacobians()
         linear, angular = twists[:3].T, twists[3:].T
         spin = np.linalg.norm(angular, axis=1)

@@ -14,7 +14,7 @@ import functools
 import math
 import time
 from dataclasses import dataclass
-from typing import Literal, Sequence
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -24,11 +24,12 @@ from . import fields, qp, solvers, tasks
 from .config import PlannerConfig
 from .distance import capsule_distances
 from .errors import InputError, UnknownNameError
-from .escape import ChainMotion, EscapePlan, EscapeSearch
+from .escape import ChainMotion, EscapePlan, EscapeSearch, require_serial_chain
 from .detour import Detour, make_detour
 from .geometry import HumanArm, pack_obstacles
 from .limits import (
     Bounds,
+    Inequalities,
     JointAccelerationLimit,
     JointPositionLimit,
     JointVelocityLimit,
@@ -192,6 +193,10 @@ class _Resolved:
     num_rows: int
     problem: qpsolvers.Problem | None = None  # the hard QP (None for pseudo-inverse backends)
     yielding: np.ndarray | None = None  # indices of the pairs with a yield term
+    # The QP's constraints and its brake, for a second solve under them (QP backends).
+    bounds: Bounds | None = None
+    rows: Inequalities | None = None
+    braking: Callable[[], np.ndarray] | None = None
 
     def evading(self, approach: np.ndarray, min_closing: float) -> bool:
         """Whether a limit-keeping QP answer had an obstacle to keep away from: distance rows
@@ -277,7 +282,7 @@ class Planner:
         self._ee_capsules = np.flatnonzero(np.asarray(robot.capsule_link) == np.max(robot.capsule_link))
         self._escape = None
         if self.config.escape_horizon > 0.0 and self.backend.kind != "pseudo_inverse":
-            ChainMotion.of(robot)  # refuses an arm that is not a serial chain, here rather than mid-run
+            require_serial_chain(robot)  # here rather than mid-run
             self._escape = EscapeSearch(
                 robot, horizon=self.config.escape_horizon, period=self.config.escape_period,
                 samples=self.config.escape_samples, rounds=self.config.escape_rounds, dq_max=robot.dq_max,
@@ -380,8 +385,7 @@ class Planner:
             escape = self._escape_plan(q, result.dq, dt, obstacle_set, pairs)
             if escape is not None:
                 mode = "escape"
-                result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal,
-                                       self._qp_workspace, escape.command)
+                result = self._retarget(result, escape.command)
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         self._last_problem = result.problem
         if stale:
@@ -501,15 +505,13 @@ class Planner:
         return pairs
 
     def _resolve(
-        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace,
-        escape_command: np.ndarray | None = None,
+        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace
     ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
         ``pair_distance`` is the pairs' distance now, or as the look-ahead predicts it; the
         Jacobians, normals and obstacle velocities are the step's own. The QP is composed in
-        ``workspace``. With an ``escape_command`` (nv,) rad/s (QP backends), the cost is that
-        command alone: the QP finds the command nearest to it under the same rows and bounds.
+        ``workspace``.
         """
         config = self.config
         repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
@@ -527,11 +529,8 @@ class Planner:
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
         yielding = None
-        if escape_command is not None:
-            terms = [tasks.joint_velocity(escape_command, 1.0)]
-        else:
-            terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
-        if config.w_yield > 0.0 and pair_distance.size and escape_command is None:
+        terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
+        if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
             if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
                 closing = fields.expected_closing_speed(closing, config.yield_uncertainty * self._tracked[pairs.obstacles])
@@ -543,7 +542,16 @@ class Planner:
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
-        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding)
+        return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding,
+                         bounds, rows, braking)
+
+    def _retarget(self, result: _Resolved, command: np.ndarray) -> _Resolved:
+        """``result``'s QP (QP backends) with the cost ``||dq - command||^2`` alone: the joint
+        velocity nearest to ``command`` (nv,) rad/s under the same bounds and rows, solved in
+        the same workspace (the first answer is superseded)."""
+        problem = qp.compose([tasks.joint_velocity(command, 1.0)], result.bounds, result.rows, self._qp_workspace)
+        resolution = qp.solve_checked(self.backend, problem, self.config.slack_weight, result.braking)
+        return dataclasses.replace(result, dq=resolution.dq, resolution=resolution, problem=problem, yielding=None)
 
     def _escape_plan(self, q, dq, dt, obstacle_set, pairs: Pairs) -> EscapePlan | None:
         """The escape look-ahead's plan when the answer ``dq`` (rad/s), held and then braked,
