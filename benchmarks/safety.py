@@ -61,8 +61,12 @@ from there still knows where the hand will go.
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--only mico2:183,jaco2:289] [--executor dask|serial]
                                 [--scheduler tcp://host:8786] [--workers 2]
-                                [--methods qp_ssm,qp,pinv,vpf] [--figure]
+                                [--methods qp_ssm,qp,pinv,vpf] [--set escape_horizon=0] [--figure]
 
+``--set NAME=VALUE`` (repeatable) changes one :class:`~vpf_qp.PlannerConfig` setting for every
+method: two runs of the same seeds at one commit, one with a setting changed, compare that
+setting alone (``--retreat-derate X`` is ``--set retreat_derate=X``). The settings travel with
+the runs, and chunks merge only when theirs agree.
 ``--only`` runs just the named scenarios (robot:seed), e.g. to look again at a breach of a
 large run; ``--per-robot``, ``--robots`` and ``--seed`` are then unused.
 
@@ -100,6 +104,7 @@ import vpf_qp
 from vpf_qp import bench, sweep
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
+from vpf_qp.errors import ConfigError
 from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
@@ -669,11 +674,16 @@ class Record:
     state: list = field(default_factory=list)
 
 
-def make_planner(robot, method: str, retreat_derate: float | None = None) -> vpf_qp.Planner:
-    """The planner of ``method``; ``retreat_derate`` overrides PlannerConfig's (0: the damper
-    alone, the planner as it was before the braking-distance bound)."""
+#: PlannerConfig settings a run changes, as sorted (name, value) pairs: empty for the defaults.
+Settings = tuple[tuple[str, float], ...]
+
+
+def make_planner(robot, method: str, settings: Settings = ()) -> vpf_qp.Planner:
+    """The planner of ``method`` with the PlannerConfig ``settings`` changed (e.g.
+    ``(("retreat_derate", 0.0),)``: the damper alone, the planner as it was before the
+    braking-distance bound)."""
     solver, field_name, ssm = METHODS[method]
-    config = PlannerConfig() if retreat_derate is None else PlannerConfig(retreat_derate=retreat_derate)
+    config = PlannerConfig(**dict(settings))
     return vpf_qp.Planner(robot, config, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
 
 
@@ -785,18 +795,18 @@ _PLANNERS: dict = {}
 
 
 def evaluate(task: tuple) -> list[Run]:
-    """Every method on the scenario (robot, seed, methods, short[, retreat_derate]): one worker task."""
+    """Every method on the scenario (robot, seed, methods, short[, settings]): one worker task."""
     name, seed, methods, short, *rest = task
-    retreat_derate = rest[0] if rest else None
+    settings = rest[0] if rest else ()
     if name not in _ROBOTS:
         _ROBOTS[name] = load_robot(name)
     robot = _ROBOTS[name]
     case = draw_case(robot, seed, short=short)
     runs = []
     for method in methods:
-        key = (name, method, retreat_derate)
+        key = (name, method, settings)
         if key not in _PLANNERS:
-            _PLANNERS[key] = make_planner(robot, method, retreat_derate)
+            _PLANNERS[key] = make_planner(robot, method, settings)
         runs.append(run_case(robot, _PLANNERS[key], case, method))
     return runs
 
@@ -934,15 +944,42 @@ _RUN_TYPES = typing.get_type_hints(Run)
 _OPTIONAL = {f.name for f in dataclasses.fields(Run) if f.default is None}
 
 
-#: What produced a run besides its scenario: the commit and the suite's planner override
-#: (``--retreat-derate``, empty for the config's own). Chunks merge only when these agree.
-PROVENANCE = ("commit", "retreat_derate")
+#: What produced a run besides its scenario: the commit and the PlannerConfig settings changed
+#: (``--set``, :func:`format_settings`; empty for the defaults). Chunks merge only when these
+#: agree. Files written before ``--set`` have a ``retreat_derate`` column instead.
+PROVENANCE = ("commit", "settings")
 
 
-def write_runs(path: Path, runs: list[Run], commit: str, retreat_derate: float | None = None) -> None:
+def format_settings(settings: Settings) -> str:
+    """``settings`` as ``name=value;name=value`` (the runs file's column; "" for none)."""
+    return ";".join(f"{name}={value!r}" for name, value in settings)
+
+
+def parse_settings(items: typing.Iterable[str]) -> Settings:
+    """``NAME=VALUE`` strings (``--set``, or :func:`format_settings` split at ``;``) as sorted
+    :data:`Settings`; ValueError unless each names a numeric PlannerConfig setting (an integer
+    one takes an integer) that accepts the value."""
+    kinds = {f.name: f.type for f in dataclasses.fields(PlannerConfig) if f.type.startswith(("float", "int"))}
+    settings = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in kinds:
+            raise ValueError(f"{item!r}: expected NAME=VALUE, NAME a numeric PlannerConfig setting")
+        try:
+            settings[name] = int(value) if kinds[name] == "int" else float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: {name} takes {'an integer' if kinds[name] == 'int' else 'a number'}") from None
+    try:
+        PlannerConfig(**settings)
+    except ConfigError as error:
+        raise ValueError(str(error)) from None
+    return tuple(sorted(settings.items()))
+
+
+def write_runs(path: Path, runs: list[Run], commit: str, settings: Settings = ()) -> None:
     """Every run as a CSV row (``modes`` as JSON), with the commit and settings that produced it."""
     names = [f.name for f in dataclasses.fields(Run)]
-    provenance = {"commit": commit, "retreat_derate": "" if retreat_derate is None else repr(float(retreat_derate))}
+    provenance = {"commit": commit, "settings": format_settings(settings)}
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=[*names, *PROVENANCE])
         writer.writeheader()
@@ -965,11 +1002,15 @@ def _parse(name: str, text: str):
 
 
 def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
-    """The runs of a :func:`write_runs` file and the (commit, retreat_derate) they came from."""
+    """The runs of a :func:`write_runs` file and the (commit, settings) they came from, the
+    settings as :func:`format_settings` writes them."""
     names = [f.name for f in dataclasses.fields(Run)]
     runs, provenance = [], set()
     with open(path, newline="") as f:
         for i, row in enumerate(csv.DictReader(f), start=2):
+            if "settings" not in row and "retreat_derate" in row:  # a file from before --set
+                derate = row["retreat_derate"]
+                row["settings"] = format_settings((("retreat_derate", float(derate)),)) if derate else ""
             missing = [n for n in (*names, *PROVENANCE) if n not in row and n not in _OPTIONAL]
             if missing:
                 raise SystemExit(f"{path}:{i}: missing columns {missing}")
@@ -981,10 +1022,9 @@ def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
     return runs, provenance
 
 
-def merge(directories: list[Path]) -> tuple[list[Run], str, float | None]:
-    """The runs of several results directories, their commit and ``--retreat-derate`` (None:
-    the config's), refused when two hold the same
-    (robot, seed, method) or when they come from different commits or ``--retreat-derate``
+def merge(directories: list[Path]) -> tuple[list[Run], str, Settings]:
+    """The runs of several results directories, their commit and ``--set`` settings, refused
+    when two hold the same (robot, seed, method) or when they come from different commits or
     settings (their numbers would not be one planner's)."""
     runs, provenance, where = [], set(), {}
     for directory in directories:
@@ -1002,11 +1042,11 @@ def merge(directories: list[Path]) -> tuple[list[Run], str, float | None]:
     commits = sorted({commit for commit, _ in provenance})
     if len(commits) > 1:
         raise SystemExit(f"--merge: the chunks come from different commits {commits}")
-    derates = sorted({derate or "the config's" for _, derate in provenance})
-    if len(derates) > 1:
-        raise SystemExit(f"--merge: the chunks were run with different --retreat-derate {derates}")
-    derate = next(iter(provenance))[1]
-    return runs, commits[0], float(derate) if derate else None
+    settings = sorted({text or "the defaults" for _, text in provenance})
+    if len(settings) > 1:
+        raise SystemExit(f"--merge: the chunks were run with different --set {settings}")
+    text = next(iter(provenance))[1]
+    return runs, commits[0], parse_settings(text.split(";") if text else ())
 
 
 # --------------------------------------------------------------------------------------------
@@ -1060,9 +1100,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 # Command line
 
 
-def report(runs: list[Run], robots, methods, command: str, out: Path, commit: str, retreat_derate: float | None) -> str:
+def report(runs: list[Run], robots, methods, command: str, out: Path, commit: str, settings: Settings = ()) -> str:
     """Write ``safety.md``, ``safety.csv`` and ``runs.csv`` of ``runs`` (made at ``commit`` with
-    ``retreat_derate``) to ``out``; return the report. The header and ``safety.csv`` name
+    the PlannerConfig ``settings`` changed) to ``out``; return the report. The header and ``safety.csv`` name
     ``commit``, the runs' own (the start of the run, or the merged chunks'), not the checkout's
     at report time."""
     env = {**bench.environment(), "commit": commit}
@@ -1070,7 +1110,8 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
     header = [
         "# Monte Carlo safety suite (benchmarks/safety.py)", "",
         f"{env['date']}, {env['machine']}, load average {env['load average (1, 5, 15 min)']}; Python {env['python']}; "
-        f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}.", "",
+        f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}; "
+        f"PlannerConfig {'defaults' if not settings else 'with ' + format_settings(settings)}.", "",
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
@@ -1086,7 +1127,7 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
     text = ("\n".join(header) + table + "\n### QP + SSM on clairvoyantly survivable scenarios: collisions and breaches\n\n"
             + failures(runs))
     out.mkdir(parents=True, exist_ok=True)
-    write_runs(out / RUNS_FILE, runs, commit, retreat_derate)
+    write_runs(out / RUNS_FILE, runs, commit, settings)
     (out / "safety.md").write_text(text)
     with open(out / "safety.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=[*rows[0], *env])
@@ -1122,25 +1163,35 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--merge", type=Path, nargs="+", metavar="DIR",
                         help=f"run nothing: report the {RUNS_FILE} of these directories (disjoint chunks of one commit) together")
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
+                        help="change a PlannerConfig setting for every method (repeatable), e.g. escape_horizon=0")
     parser.add_argument("--retreat-derate", type=float, default=None,
-                        help="PlannerConfig.retreat_derate for every method (0: no braking-distance bound; default: the config's)")
+                        help="--set retreat_derate=X (0: no braking-distance bound; default: the config's)")
     args = parser.parse_args(argv)
+    if args.retreat_derate is not None:
+        args.settings.append(f"retreat_derate={args.retreat_derate}")
+    try:
+        settings = parse_settings(args.settings)
+    except ValueError as error:
+        parser.error(f"--set {error}")
     robots = [r for r in args.robots.split(",") if r] if args.only is None else list(dict.fromkeys(r for r, _ in args.only))
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         parser.error(f"unknown methods {unknown}; expected some of {list(METHODS)}")
     if args.merge:
-        runs, commit, retreat_derate = merge(args.merge)
+        if settings:
+            parser.error("--merge takes the settings of its chunks: drop --set")
+        runs, commit, settings = merge(args.merge)
         robots = [r for r in ROBOTS if any(run.robot == r for run in runs)]
         methods = tuple(m for m in METHODS if any(run.method == m for run in runs))
         seeds = {robot: len({run.seed for run in runs if run.robot == robot}) for robot in robots}
         command = (f"`python benchmarks/safety.py --merge {' '.join(str(d) for d in args.merge)}`: {len(args.merge)} chunks "
                    f"of commit {commit}, scenarios per robot {seeds}.")
     else:
-        commit, retreat_derate = bench.environment()["commit"], args.retreat_derate
+        commit = bench.environment()["commit"]
         chosen = args.only or [(robot, args.seed + i) for robot in robots for i in range(args.per_robot)]
-        tasks = [(robot, seed, methods, False, args.retreat_derate) for robot, seed in chosen]
+        tasks = [(robot, seed, methods, False, settings) for robot, seed in chosen]
         start = time.perf_counter()
         results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
                                  note=lambda task: f"{task[0]} seed {task[1]}")
@@ -1153,12 +1204,12 @@ def main(argv: list[str] | None = None) -> None:
         command = (
             f"`python benchmarks/safety.py {selection} "
             f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
-            f"{'' if args.retreat_derate is None else f' --retreat-derate {args.retreat_derate}'}`: {len(tasks)} scenarios x {len(methods)} methods, "
+            f"{''.join(f' --set {name}={value!r}' for name, value in settings)}`: {len(tasks)} scenarios x {len(methods)} methods, "
             f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {sum(r.seconds for r in runs):.0f} s of runs). "
             f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here; "
             f"it can be run in seed chunks (--seed, --out) on several machines and joined with --merge."
         )
-    print(report(runs, robots, methods, command, args.out, commit, retreat_derate))
+    print(report(runs, robots, methods, command, args.out, commit, settings))
     if args.figure:
         protective_stop_figure(FIGURE)
         print(f"wrote {FIGURE}")

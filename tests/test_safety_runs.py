@@ -28,9 +28,9 @@ def _fields(runs) -> list[dict]:
     return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()} for row in rows]
 
 
-def _chunk(path: Path, runs, commit="abc1234", retreat_derate=None) -> Path:
+def _chunk(path: Path, runs, commit="abc1234", settings=()) -> Path:
     path.mkdir()
-    safety.write_runs(path / safety.RUNS_FILE, runs, commit, retreat_derate)
+    safety.write_runs(path / safety.RUNS_FILE, runs, commit, settings)
     return path
 
 
@@ -43,13 +43,13 @@ def test_runs_survive_the_file_exactly(tmp_path, runs):
 
 def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
     chunks = [_chunk(tmp_path / "a", [r for r in runs if r.seed == 0]), _chunk(tmp_path / "b", [r for r in runs if r.seed == 1])]
-    merged, commit, retreat_derate = safety.merge(chunks)
-    assert (commit, retreat_derate) == ("abc1234", None)
+    merged, commit, settings = safety.merge(chunks)
+    assert (commit, settings) == ("abc1234", ())
     assert _fields(merged) == _fields(runs)
     assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
     # The report names the chunks' commit, not the checkout's that merges them.
-    text = safety.report(merged, ["mico2", "ur5"], METHODS, "merged", tmp_path / "out", commit, retreat_derate)
-    assert "commit abc1234," in text
+    text = safety.report(merged, ["mico2", "ur5"], METHODS, "merged", tmp_path / "out", commit, settings)
+    assert "commit abc1234," in text and "PlannerConfig defaults" in text
     with open(tmp_path / "out" / "safety.csv", newline="") as f:
         assert {row["commit"] for row in csv.DictReader(f)} == {"abc1234"}
 
@@ -69,14 +69,49 @@ def test_chunks_of_different_commits_are_refused(tmp_path, runs):
 
 
 def test_chunks_of_different_planner_settings_are_refused(tmp_path, runs):
+    off = safety.parse_settings(["escape_horizon=0", "retreat_derate=0.5"])
+    assert off == (("escape_horizon", 0.0), ("retreat_derate", 0.5))
     a = _chunk(tmp_path / "a", runs[:2])
-    b = _chunk(tmp_path / "b", runs[2:], retreat_derate=0.0)
-    with pytest.raises(SystemExit, match="different --retreat-derate"):
+    b = _chunk(tmp_path / "b", runs[2:], settings=off)
+    with pytest.raises(SystemExit, match="different --set"):
         safety.merge([a, b])
-    c = _chunk(tmp_path / "c", runs[2:], retreat_derate=0.0)
-    d = _chunk(tmp_path / "d", runs[:2], retreat_derate=0.0)
-    merged, _, retreat_derate = safety.merge([c, d])
-    assert len(merged) == len(runs) and retreat_derate == 0.0
+    c = _chunk(tmp_path / "c", runs[2:], settings=off)
+    d = _chunk(tmp_path / "d", runs[:2], settings=safety.parse_settings(["retreat_derate=0.5", "escape_horizon=0.0"]))
+    merged, _, settings = safety.merge([c, d])
+    assert len(merged) == len(runs) and settings == off
+
+
+def test_settings_name_real_numeric_config_fields():
+    assert safety.parse_settings(["escape_samples=32"]) == (("escape_samples", 32),)
+    for bad, message in (("horizon=1", "PlannerConfig setting"), ("escape_horizon", "NAME=VALUE"),
+                         ("escape_samples=1.5", "an integer"), ("d_safe=near", "a number"),
+                         ("escape_horizon=-1", "escape_horizon"), ("field=traditional", "PlannerConfig setting")):
+        with pytest.raises(ValueError, match=message):
+            safety.parse_settings([bad])
+
+
+def test_a_setting_changes_the_planner_and_travels_with_its_runs(tmp_path):
+    settings = safety.parse_settings(["escape_horizon=0"])
+    assert safety.make_planner(safety.load_robot("ur5"), "qp_ssm", settings).config.escape_horizon == 0.0
+    safety.main(["--only", "ur5:1", "--executor", "serial", "--methods", "qp_ssm", "--set", "escape_horizon=0",
+                 "--out", str(tmp_path)])
+    _, provenance = safety.read_runs(tmp_path / safety.RUNS_FILE)
+    assert {text for _, text in provenance} == {"escape_horizon=0.0"}
+    assert "--set escape_horizon=0.0" in (tmp_path / "safety.md").read_text()
+    with pytest.raises(SystemExit):  # argparse's error: an unknown setting is named, not run
+        safety.main(["--only", "ur5:1", "--set", "escape_horizn=0", "--out", str(tmp_path)])
+
+
+def test_a_file_from_before_settings_reads_its_retreat_derate(tmp_path, runs):
+    path = _chunk(tmp_path / "old", runs) / safety.RUNS_FILE
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=[k if k != "settings" else "retreat_derate" for k in rows[0]])
+        writer.writeheader()
+        writer.writerows({**{k: v for k, v in row.items() if k != "settings"}, "retreat_derate": "0.0"} for row in rows)
+    merged, _, settings = safety.merge([path.parent])
+    assert settings == (("retreat_derate", 0.0),) and _fields(merged) == _fields(runs)
 
 
 def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
