@@ -105,6 +105,7 @@ from vpf_qp import bench, sweep
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
+from vpf_qp.escape import ChainMotion
 from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
@@ -322,20 +323,6 @@ def _true_distances(A, B, R, joints: np.ndarray, out=None):
 # Survivability
 
 
-def _pinocchio_configuration(model, q: np.ndarray) -> np.ndarray:
-    """nv angles -> Pinocchio's configuration ((cos, sin) for continuous joints).
-    (The robot wrapper's own conversion is private; this belongs in vpf_qp.robots.)"""
-    out = np.empty(model.nq)
-    for j in range(1, model.njoints):
-        joint = model.joints[j]
-        angle = q[joint.idx_v]
-        if joint.nq == 2:
-            out[joint.idx_q : joint.idx_q + 2] = math.cos(angle), math.sin(angle)
-        else:
-            out[joint.idx_q] = angle
-    return out
-
-
 @dataclass(frozen=True)
 class ArmReach:
     """The arm as rigid links at a configuration ``q``, for the survivability proof.
@@ -364,19 +351,13 @@ class ArmReach:
         s = np.linspace(0.0, 1.0, points_per_capsule)
         points = (A[:, None, :] + s[None, :, None] * (B - A)[:, None, :]).reshape(-1, 3)
         capsule = np.repeat(np.arange(robot.num_capsules), points_per_capsule)
-        data = model.createData()
-        pin.computeJointJacobians(model, data, _pinocchio_configuration(model, q))
         offsets = np.array([0.0] + [np.linalg.norm(model.jointPlacements[j].translation) for j in range(1, model.njoints)])
-        joint = np.asarray(robot.capsule_link)[capsule] + 1
-        own = np.linalg.norm(points - np.array([data.oMi[int(j)].translation for j in joint]), axis=1)
-        levers = own + np.array([offsets[2 : j + 1].sum() for j in joint])  # from joint 1 (the farthest)
-        axes, centres = np.zeros((robot.nv, 3)), np.zeros((robot.nv, 3))
-        for j in range(1, model.njoints):
-            column = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)[:, model.joints[j].idx_v]
-            norm = np.linalg.norm(column[3:])  # the twist (v, w) of a revolute joint: v = -w x c
-            axes[j - 1], centres[j - 1] = column[3:] / norm, np.cross(column[3:], column[:3]) / norm**2
-        moved_by = np.arange(robot.nv)[None, :] <= (joint - 1)[:, None]
-        return cls(points, np.repeat(R, points_per_capsule), moved_by, levers, axes, centres)
+        link = np.asarray(robot.capsule_link)[capsule]
+        own = np.linalg.norm(points - robot.joint_origins()[link], axis=1)
+        levers = own + np.array([offsets[2 : j + 2].sum() for j in link])  # from joint 1 (the farthest)
+        chain = ChainMotion.of(robot)  # the joint axes at q, as the planner's escape look-ahead has them
+        moved_by = np.arange(robot.nv)[None, :] <= link[:, None]
+        return cls(points, np.repeat(R, points_per_capsule), moved_by, levers, chain.axes, chain.origins)
 
     def moved(self, rows: np.ndarray, delta: np.ndarray) -> np.ndarray:
         """Where the points ``rows`` (N,) go under the joint offsets ``delta`` (N, nv) rad."""

@@ -293,6 +293,13 @@ class Robot:
         live view; do not write to it."""
         return self._J
 
+    def joint_origins(self) -> np.ndarray:
+        """After ``update``: (nv, 3) world positions (m) of the joints' frame origins, joint 0
+        (the base's) first. A copy."""
+        if self._view is not None:
+            return self._view[1:, 3].copy()
+        return np.array([self._data.oMi[j].translation for j in range(1, self.model.njoints)])
+
     def point_jacobian_tables(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """After ``update``: what :func:`point_jacobian_into` reads, for compiled callers that
         build point Jacobians themselves: the cross-product table (3, 3 nv), the linear part

@@ -159,3 +159,22 @@ def test_integrate_round_trip(name):
     dq = rng.uniform(-1, 1, robot.nv) * robot.dq_max
     back = robot.integrate(robot.integrate(q, dq, 0.01), dq, -0.01)
     np.testing.assert_allclose(back, q, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_joint_origins_are_pinocchios_joint_placements(name):
+    """The joint frames' origins the survivability proof's levers start from, on either path
+    (the live placement view, or per-joint access when the view is unavailable)."""
+    robot = load_robot(name)
+    q = robot.random_configuration(np.random.default_rng(6))
+    data = robot.model.createData()
+    q_pin = np.empty(robot.nq)
+    robot.update(q)
+    pin.forwardKinematics(robot.model, data, robot._to_pin(q, q_pin))
+    expected = np.array([data.oMi[j].translation for j in range(1, robot.model.njoints)])
+    np.testing.assert_allclose(robot.joint_origins(), expected, atol=1e-12)
+    view, robot._view = robot._view, None
+    try:
+        np.testing.assert_allclose(robot.joint_origins(), expected, atol=1e-12)
+    finally:
+        robot._view = view
