@@ -140,6 +140,9 @@ BREACH_TOLERANCE = 0.02
 LIMIT_TOLERANCE = 1e-6
 #: A joint faster than this (rad/s) counts as moving for the SSM check.
 MOVING = 1e-3
+#: A run that did not arrive but ended this close to its goal (m) was still converging when its
+#: time allowance ran out: the slow-fast-slow tail, not a stall.
+NEAR_GOAL = 0.05
 #: Latest onset of the person's motion (s): the slow-fast-slow start has barely moved the arm by then.
 ONSET_MAX = 1.5
 KINDS = ("fast", "slow", "stopping", "retreating", "lunge")
@@ -639,6 +642,9 @@ class Run:
     #: sees the motion (:func:`detected_at`): the run kept d_safe, or :func:`find_escape` found
     #: one from there. None: not judged (the runs files of commits before the rule).
     detected_escape: bool | None = None
+    #: The end effector's distance (m) from the goal position at the run's last tick: how far a
+    #: run that did not arrive still had to go. None: the runs files of commits before it.
+    goal_distance: float | None = None
 
 
 @dataclass
@@ -714,7 +720,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         d = float(work.distance.min())
         min_d = min(min_d, d)
         pose = robot.ee_placement()
-        at_goal = (np.linalg.norm(goal_pose.translation - pose.translation) <= config.goal_tolerance
+        goal_distance = float(np.linalg.norm(goal_pose.translation - pose.translation))
+        at_goal = (goal_distance <= config.goal_tolerance
                    and np.linalg.norm(pin.log3(goal_pose.rotation @ pose.rotation.T)) <= config.goal_rot_tolerance)
 
         step = planner.step(q, case.q_goal, (), dt, now=t)
@@ -764,7 +771,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         time_to_goal=arrival, finite=finite, accel_excess=max(accel_excess, 0.0), steps=k + 1,
         seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
-        causal_escape=bool(escape), detected_escape=bool(detected_escape),
+        causal_escape=bool(escape), detected_escape=bool(detected_escape), goal_distance=goal_distance,
     )
 
 
@@ -909,9 +916,16 @@ def failures(runs: list[Run]) -> str:
                      f"{r.min_distance:.3f} | {modes} |")
     table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | detection rule | outcome | min dist (m) | steps per mode |",
              "|---|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
-    kinds = [f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} |" for kind, rs in sorted(stalled.items())]
-    table += ["", "Survivable runs with no collision or breach that did not arrive, by kind:", "",
-              "| kind | runs | min dist (m, median) |", "|---|---|---|", *kinds] if kinds else []
+    kinds = []
+    for kind, rs in sorted(stalled.items()):
+        left = [r.goal_distance for r in rs if r.goal_distance is not None]
+        near = f"{sum(d <= NEAR_GOAL for d in left)}" if left else "-"
+        kinds.append(f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} | "
+                     f"{f'{np.median(left):.3f}' if left else '-'} | {near} |")
+    table += ["", "Survivable runs with no collision or breach that did not arrive, by kind, and how far from the goal "
+              f"they ended (within {NEAR_GOAL} m: still converging when the time allowance ran out):", "",
+              "| kind | runs | min dist (m, median) | goal distance at the end (m, median) | "
+              f"within {NEAR_GOAL} m of the goal |", "|---|---|---|---|---|", *kinds] if kinds else []
     return "\n".join([*table, ""])
 
 

@@ -164,3 +164,14 @@ def test_only_runs_just_the_named_scenarios(tmp_path):
     back, _ = safety.read_runs(tmp_path / safety.RUNS_FILE)
     assert sorted((r.robot, r.seed, r.method) for r in back) == [("mico2", 0, "pinv"), ("ur5", 1, "pinv")]
     assert "--only ur5:1,mico2:0" in (tmp_path / "safety.md").read_text()
+
+
+def test_runs_that_did_not_arrive_say_how_far_from_the_goal_they_ended(runs):
+    assert all(r.goal_distance is not None and 0.0 <= r.goal_distance < 2.0 for r in runs)
+    base = next(r for r in runs if r.method == "qp_ssm")
+    stalled = [dataclasses.replace(base, seed=100 + i, survivable=True, breach=False, collision=False, arrived=False,
+                                   kind="fast", goal_distance=d) for i, d in enumerate((0.01, 0.02, 0.4))]
+    text = safety.failures(stalled)
+    assert "| fast | 3 |" in text and text.rstrip().endswith("| 0.020 | 2 |")  # median 0.02 m, two within 5 cm
+    old = safety.failures([dataclasses.replace(r, goal_distance=None) for r in stalled])
+    assert old.rstrip().endswith("| - | - |")  # a runs file from before the field
