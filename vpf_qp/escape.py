@@ -65,20 +65,18 @@ class ChainMotion:
     radius: np.ndarray
 
     @classmethod
-    def of(cls, robot) -> ChainMotion:
+    def of(cls, robot, check: bool = True) -> ChainMotion:
         """The arm as the last ``robot.update`` left it. Raises :class:`ConfigError` unless every
-        capsule moves with the joints 0..l of a serial chain."""
-        require_serial_chain(robot)
-        link = np.asarray(robot.capsule_link)
-        twists = robot.joint_jacobians()
-        linear, angular = twists[:3].T, twists[3:].T
-        spin = np.linalg.norm(angular, axis=1)
-        prismatic = spin < 1e-9
-        axes = np.where(prismatic[:, None], linear, angular / np.where(prismatic, 1.0, spin)[:, None])
-        # A revolute joint's twist (v, w) has v = -w x c for any c on its axis.
-        origins = np.where(prismatic[:, None], 0.0, np.cross(angular, linear) / np.where(prismatic, 1.0, spin**2)[:, None])
+        capsule moves with the joints 0..l of a serial chain; ``check=False`` skips that, for a
+        caller that made the check once (the planner, which builds one every step)."""
+        if check:
+            require_serial_chain(robot)
+        nv = robot.nv
+        axes, origins, prismatic = np.empty((nv, 3)), np.empty((nv, 3)), np.empty(nv, dtype=np.bool_)
+        _joint_axes(robot.joint_jacobians(), axes, origins, prismatic)
         A, B, radius = robot.capsule_segments()
-        return cls(axes, origins, prismatic, np.concatenate((A, B)), link.astype(np.intp), np.array(radius, dtype=float))
+        return cls(axes, origins, prismatic, np.concatenate((A, B)), np.asarray(robot.capsule_link, dtype=np.intp),
+                   np.array(radius, dtype=float))
 
     def ends_at(self, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The capsule axes' end points A, B (K, 3) m at ``q + delta`` (``delta`` (nv,) rad)."""
@@ -164,6 +162,27 @@ def _rollouts(q, q_lower, q_upper, start, target, switch, step, period, ticks, a
                 break
             lasted[n] += 1
         travel[n] = math.sqrt(np.sum(offset * offset))
+
+
+@numba.njit(cache=True, nogil=True)
+def _joint_axes(twists, axes, origins, prismatic) -> None:
+    """Each joint's unit axis, a point on it (m) and whether it is prismatic, from its unit
+    twist (v, w), the column of ``twists`` (6, nv) (WORLD frame). A revolute joint's twist has
+    v = -w x c for any point c on its axis, so c = w x v / |w|^2; a prismatic joint's axis is v."""
+    for j in range(twists.shape[1]):
+        vx, vy, vz = twists[0, j], twists[1, j], twists[2, j]
+        wx, wy, wz = twists[3, j], twists[4, j], twists[5, j]
+        spin = math.sqrt(wx * wx + wy * wy + wz * wz)
+        prismatic[j] = spin < 1e-9
+        if prismatic[j]:
+            axes[j, 0], axes[j, 1], axes[j, 2] = vx, vy, vz
+            origins[j, 0], origins[j, 1], origins[j, 2] = 0.0, 0.0, 0.0
+        else:
+            axes[j, 0], axes[j, 1], axes[j, 2] = wx / spin, wy / spin, wz / spin
+            spin2 = spin * spin
+            origins[j, 0] = (wy * vz - wz * vy) / spin2
+            origins[j, 1] = (wz * vx - wx * vz) / spin2
+            origins[j, 2] = (wx * vy - wy * vx) / spin2
 
 
 @numba.njit(cache=True, nogil=True)

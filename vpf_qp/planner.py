@@ -562,7 +562,7 @@ class Planner:
         nearby = obstacle_set.subset(np.unique(pairs.obstacles))
         if not nearby.moving:
             return None
-        chain = ChainMotion.of(self.robot)
+        chain = ChainMotion.of(self.robot, check=False)  # checked in __init__
         incumbent = self._escape.check(chain, q, dq, nearby)
         if incumbent >= self._escape.ticks:
             return None
