@@ -1106,7 +1106,7 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         "# Monte Carlo safety suite (benchmarks/safety.py)", "",
         f"{env['date']}, {env['machine']}, load average {env['load average (1, 5, 15 min)']}; Python {env['python']}; "
         f"{env['versions']}; commit {env['commit']}, default QP backend {env['default QP']}; "
-        f"PlannerConfig {'defaults' if not settings else 'with ' + format_settings(settings)}.", "",
+        f"PlannerConfig: that commit's defaults{'' if not settings else ', with ' + format_settings(settings)}.", "",
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "

@@ -49,7 +49,7 @@ def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
     assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
     # The report names the chunks' commit, not the checkout's that merges them.
     text = safety.report(merged, ["mico2", "ur5"], METHODS, "merged", tmp_path / "out", commit, settings)
-    assert "commit abc1234," in text and "PlannerConfig defaults" in text
+    assert "commit abc1234," in text and "PlannerConfig: that commit's defaults." in text
     with open(tmp_path / "out" / "safety.csv", newline="") as f:
         assert {row["commit"] for row in csv.DictReader(f)} == {"abc1234"}
 
