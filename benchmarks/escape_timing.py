@@ -4,7 +4,7 @@ The scene: the robot at random configurations, a hand (a 5 cm ball) 0.3 m from i
 coming straight at it at 0.6 m/s, so that braking does not keep ``d_safe`` and the search runs.
 Each sample times one ``EscapeSearch.check`` (the QP answer held and braked, one roll-out) and
 one ``EscapeSearch.plan`` (up to ``escape_rounds`` rounds of ``escape_samples`` roll-outs) with
-the default ``PlannerConfig``, the same calls the planner makes in mode ``"escape"``:
+the default ``PlannerConfig`` with the screened ``ESCAPE_HORIZON`` (the look-ahead is off by default), the same calls the planner makes in mode ``"escape"``:
 
     python benchmarks/escape_timing.py [--samples 300] [--robots mico2,panda]
 
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from vpf_qp.config import PlannerConfig
+from vpf_qp.config import ESCAPE_HORIZON, PlannerConfig
 from vpf_qp.escape import ChainMotion, EscapeSearch
 from vpf_qp.geometry import Sphere, pack_obstacles
 from vpf_qp.robots import load_robot
@@ -36,6 +36,8 @@ def _hand(robot, rng: np.random.Generator):
 
 
 def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0) -> dict:
+    if config.escape_horizon <= 0.0:
+        raise ValueError("config.escape_horizon is 0: the look-ahead is off, there is nothing to time")
     robot = load_robot(robot_name)
     ddq = config.ddq_limits(robot.nv)
     search = EscapeSearch(robot, horizon=config.escape_horizon, period=config.escape_period, samples=config.escape_samples,
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--robots", default=",".join(ROBOTS))
     args = parser.parse_args(argv)
-    config = PlannerConfig()
+    config = PlannerConfig(escape_horizon=ESCAPE_HORIZON)  # the screened horizon (off by default)
     measure(args.robots.split(",")[0], 2, config)  # compile the roll-outs before timing
     print(table([measure(name, args.samples, config) for name in args.robots.split(",")], config))
 

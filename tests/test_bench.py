@@ -101,8 +101,10 @@ def test_escape_timing_script(capsys):
     module.main(["--samples", "6", "--robots", "mico2,ur5"])
     text = capsys.readouterr().out
     assert "| robot | nv | check median (µs) |" in text and "| mico2 | 6 |" in text and "| ur5 | 6 |" in text
-    row = module.measure("panda", 6, module.PlannerConfig())
+    row = module.measure("panda", 6, module.PlannerConfig(escape_horizon=module.ESCAPE_HORIZON))
     assert row["searches"] >= 1 and row["search_median_us"] > row["check_median_us"] > 0
+    with pytest.raises(ValueError, match="look-ahead is off"):
+        module.measure("panda", 6, module.PlannerConfig())  # the default
 
 
 def test_tracker_script(capsys):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import vpf_qp
-from vpf_qp.config import PlannerConfig
+from vpf_qp.config import ESCAPE_HORIZON, PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
 from vpf_qp.escape import ChainMotion, EscapeSearch, Sequences, require_serial_chain, rollouts, score
@@ -200,8 +200,8 @@ def _run(robot_name, seed, **config):
 def test_the_escape_saves_a_reach_that_the_one_step_qp_loses():
     """mico2 258 of the safety suite (a fast reach, docs/safety_results.md): without the
     look-ahead the arm is caught 5 mm from the hand; with it the run keeps d_safe."""
-    without, _, _ = _run("mico2", 258, escape_horizon=0.0)
-    run, record, planner = _run("mico2", 258)
+    without, _, _ = _run("mico2", 258)  # the default: off
+    run, record, planner = _run("mico2", 258, escape_horizon=ESCAPE_HORIZON)
     assert without.breach and not run.breach
     assert "escape" in record.mode
     # Every command of the run, the escapes' included, keeps the acceleration and velocity limits.
@@ -213,8 +213,10 @@ def test_the_escape_saves_a_reach_that_the_one_step_qp_loses():
 
 def test_the_pseudo_inverse_and_static_scenes_never_escape():
     robot = load_robot("mico2")
-    assert vpf_qp.Planner(robot, solver="pinv")._escape is None
-    planner = vpf_qp.Planner(robot)
+    assert vpf_qp.Planner(robot)._escape is None  # off by default
+    on = PlannerConfig(escape_horizon=ESCAPE_HORIZON)
+    assert vpf_qp.Planner(robot, on, solver="pinv")._escape is None
+    planner = vpf_qp.Planner(robot, on)
     q = robot.q_home.copy()
     robot.update(q)
     A, B, _ = robot.capsule_segments()

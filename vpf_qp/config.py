@@ -18,6 +18,10 @@ from .errors import ConfigError
 AttractionSplit = Literal["euclidean", "l1"]
 DetourProfile = Literal["ruckig", "quintic"]
 
+#: The escape look-ahead's horizon (s) screened on the safety suite: what
+#: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)`` turns it on with (off by default).
+ESCAPE_HORIZON = 1.2
+
 
 def _is_number(value) -> bool:
     """A real number, and not a bool (``True`` would pass as 1 m or 1 rad/s^2 silently)."""
@@ -138,9 +142,13 @@ class PlannerConfig:
       sampled search looks for a command sequence that does not, and the QP tracks its next
       command under the same rows and bounds (mode ``"escape"``). The distance rows bound the
       closing speed along each pair's normal only, and a hand that keeps reaching along that
-      line catches an arm retreating along it; the escape may go sideways first. 1.2 s: on the
-      screen of the safety suite's breaches it saved more than 0.8 s (5 of 89 against 2) and
-      as many arrivals (docs/safety_results.md). 0 turns it off.
+      line catches an arm retreating along it; the escape may go sideways first. 0 (the
+      default) turns it off; ``ESCAPE_HORIZON`` (1.2 s) is the screened value: on the screen of
+      the safety suite's breaches it saved more than 0.8 s (5 of 89 against 2) and as many
+      arrivals. Off by default because on 3,000 scenarios run with and without it at one
+      commit neither breaches (99 against 95) nor arrivals (45 runs arrive only with it, 38
+      only without) moved beyond their noise, while the runs took 23 % longer
+      (docs/safety_results.md).
     * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
       roll-outs model the next horizon, they are not the command.
     * ``escape_samples``, ``escape_rounds`` -- sequences per round (64) and rounds (3) of the
@@ -213,7 +221,7 @@ class PlannerConfig:
     yield_horizon: float = 5.0
     yield_uncertainty: float = 0.3
     stale_approach_speed: float = 0.1
-    escape_horizon: float = 1.2
+    escape_horizon: float = 0.0
     escape_period: float = 0.04
     escape_samples: int = 64
     escape_rounds: int = 3

@@ -88,7 +88,8 @@ class StepInfo:
       while avoidance and the distance rows still act), ``"escape"`` (the fields' answer,
       held and then braked, would come within ``d_safe`` of a moving obstacle over
       ``escape_horizon`` at its present velocity: the command tracks the escape look-ahead's
-      plan instead, under the same rows and bounds, :mod:`vpf_qp.escape`).
+      plan instead, under the same rows and bounds, :mod:`vpf_qp.escape`; only with
+      ``escape_horizon`` > 0, off by default).
     * ``min_distance``: smallest link-to-obstacle surface distance (m), inf without obstacles.
     * ``repulsion_active``: a repulsive velocity acted this step; ``repulsion_links`` the link
       capsules used as control points and ``repulsion_speeds`` their speeds (m/s).
