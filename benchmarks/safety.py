@@ -67,6 +67,7 @@ from there still knows where the hand will go.
 method: two runs of the same seeds at one commit, one with a setting changed, compare that
 setting alone (``--retreat-derate X`` is ``--set retreat_derate=X``). The settings travel with
 the runs, and chunks merge only when theirs agree.
+
 ``--only`` runs just the named scenarios (robot:seed), e.g. to look again at a breach of a
 large run; ``--per-robot``, ``--robots`` and ``--seed`` are then unused.
 
@@ -105,7 +106,7 @@ from vpf_qp import bench, sweep
 from vpf_qp.config import PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
-from vpf_qp.escape import ChainMotion
+from vpf_qp.escape import ChainMotion, Sequences
 from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
@@ -519,21 +520,6 @@ class Escape:
     margin: float
 
 
-def escape_commands(dq0: np.ndarray, target: np.ndarray, switch: np.ndarray, steps: int, ddq_max: np.ndarray,
-                    dt: float = DT) -> np.ndarray:
-    """(N, steps, nv) commands (rad/s) of the escape family: from the last command ``dq0``
-    (nv,), each joint changes its command by at most ``ddq_max dt`` a tick towards its
-    ``target`` (N, nv) rad/s until tick ``switch`` (N, nv), then towards 0 (the arm brakes and
-    stays). Admissible by construction for targets within ``dq_max``."""
-    step = ddq_max * dt
-    u = np.broadcast_to(np.asarray(dq0, dtype=float), target.shape).copy()
-    out = np.empty((target.shape[0], steps, target.shape[1]))
-    for i in range(steps):
-        u = np.clip(np.where(i < switch, target, 0.0), u - step, u + step)
-        out[:, i] = u
-    return out
-
-
 def _escape_scores(robot, reach: ArmReach, case: Case, q: np.ndarray, commands: np.ndarray, tick: int, d_safe: float,
                    dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
     """For each command sequence (N, L, nv): the ticks (N,) it keeps the true distance >=
@@ -573,7 +559,7 @@ def find_escape(robot, case: Case, q: np.ndarray, dq: np.ndarray, tick: int, las
 
     The horizon runs to ``last_tick``, or to the end of the person's motion plus the ticks the
     arm needs to brake to rest, if earlier: every sequence of the family ends at rest, and a
-    still arm beside a still person keeps its distance. The family (:func:`escape_commands`):
+    still arm beside a still person keeps its distance. The family (:class:`vpf_qp.escape.Sequences`, the look-ahead's):
     each joint speeds towards a target velocity until a switch tick, then brakes. A
     cross-entropy search over (target, switch): a first round of random targets (mostly a
     joint's full speed either way, or still), then rounds drawn around the best eighth.
@@ -593,7 +579,7 @@ def find_escape(robot, case: Case, q: np.ndarray, dq: np.ndarray, tick: int, las
     target = np.where(rng.random((samples, nv)) < 0.3, rng.uniform(-1.0, 1.0, (samples, nv)) * dq_max, full)
     switch = rng.integers(0, latest + 1, (samples, nv))
     for _ in range(rounds):
-        commands = escape_commands(dq, target, switch, steps, ddq, dt)
+        commands = Sequences(dq, target, switch * dt).commands(steps, ddq, dt)
         lasted, margin = _escape_scores(robot, reach, case, q, commands, tick, d_safe, dt)
         escaped = np.flatnonzero(lasted == steps + 1)
         if escaped.size:

@@ -93,6 +93,24 @@ def test_rollouts_are_the_closed_loop_they_model(robot):
             assert margin[i] == pytest.approx(want_margin, abs=1e-9)
 
 
+def test_the_sequences_commands_keep_the_acceleration_limit_and_brake_after_the_switch():
+    """The rule the roll-outs play, as commands: each within ddq dt of the one before (the
+    first of the start), moving to the target until the switch and to rest after it."""
+    rng = np.random.default_rng(4)
+    nv, dt, steps = 6, 0.02, 150
+    start, target = rng.uniform(-0.5, 0.5, (8, nv)), rng.uniform(-1.0, 1.0, (8, nv))
+    switch, ddq = rng.uniform(0.0, 1.0, (8, nv)), np.full(nv, 2.0)
+    commands = Sequences(start, target, switch).commands(steps, ddq, dt)
+    changes = np.diff(np.concatenate((start[:, None], commands), axis=1), axis=1)
+    assert np.all(np.abs(changes) <= ddq * dt + 1e-12)
+    ticks = np.arange(steps)[None, :, None] * dt
+    before = ticks < switch[:, None, :]
+    toward = np.where(before, target[:, None, :], 0.0)
+    previous = np.concatenate((start[:, None], commands[:, :-1]), axis=1)
+    assert np.all(np.abs(commands - toward) <= np.abs(previous - toward) + 1e-12)  # never away from its goal
+    np.testing.assert_array_equal(commands[:, -1], 0.0)  # at rest long after every switch
+
+
 def test_a_position_limit_ends_a_sequence():
     robot = load_robot("panda")
     q = robot.q_home.copy()

@@ -99,10 +99,17 @@ class Sequences:
     target: np.ndarray
     switch: np.ndarray
 
-    def first_command(self, index: int, dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float) -> np.ndarray:
-        """Sequence ``index``'s command after one control step of ``dt`` s from ``dq_prev``."""
-        goal = np.where(self.switch[index] > 0.0, self.target[index], 0.0)
-        return np.clip(goal, dq_prev - ddq_max * dt, dq_prev + ddq_max * dt)
+    def commands(self, steps: int, ddq_max: np.ndarray, dt: float) -> np.ndarray:
+        """(N, steps, nv) the commands (rad/s) of every sequence over ``steps`` ticks of ``dt`` s,
+        each changing by at most ``ddq_max dt`` a tick (``ddq_max`` (nv,) rad/s^2): the rule
+        :func:`rollouts` plays at its own period, for a caller that sends or replays them."""
+        step = ddq_max * dt
+        u = np.broadcast_to(np.asarray(self.start, dtype=float), self.target.shape).copy()
+        out = np.empty((self.target.shape[0], steps, self.target.shape[1]))
+        for i in range(steps):
+            u = np.clip(np.where(i * dt < self.switch, self.target, 0.0), u - step, u + step)
+            out[:, i] = u
+        return out
 
 
 def rollouts(chain: ChainMotion, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, sequences: Sequences,
@@ -318,4 +325,4 @@ class EscapeSearch:
             return None
         self._last = (best_target, best_switch)
         chosen = Sequences(dq_prev[None, :], best_target[None, :], best_switch[None, :])
-        return EscapePlan(chosen.first_command(0, dq_prev, self.ddq_max, dt), best_lasted == self.ticks, best_margin)
+        return EscapePlan(chosen.commands(1, self.ddq_max, dt)[0, 0], best_lasted == self.ticks, best_margin)

@@ -529,8 +529,8 @@ class Planner:
         bounds, relaxed = self._joint_bounds(q, dq_prev, dt)
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
-        yielding = None
         terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
+        yielding = None
         if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
             if config.yield_uncertainty > 0.0 and self._tracked.any():  # the tracked arm's speeds only
