@@ -82,6 +82,15 @@ per-scenario cost. It can be split into seed chunks, run anywhere, and joined:
     python benchmarks/safety.py --seed 0 --per-robot 500 --out runs/0
     python benchmarks/safety.py --seed 500 --per-robot 500 --out runs/500
     python benchmarks/safety.py --merge runs/0 runs/500 --out benchmarks/results
+
+Chunks of different commits join when they are *bridged*: a chunk run at the later commit over
+at least ``BRIDGE_RUNS`` seeds of an earlier chunk, every shared run identical in every measure
+(:func:`merge`). So the full run can grow across commits that leave the planner and this suite's
+judges alone, and stops growing, loudly, at the first commit that does not:
+
+    python benchmarks/safety.py --seed 1000 --per-robot 500 --out runs/1000         # a later commit
+    python benchmarks/safety.py --seed 0 --per-robot 25 --out runs/bridge            # the same commit
+    python benchmarks/safety.py --merge runs/0 runs/500 runs/1000 runs/bridge --out benchmarks/results
 """
 
 from __future__ import annotations
@@ -926,8 +935,9 @@ _OPTIONAL = {f.name for f in dataclasses.fields(Run) if f.default is None}
 
 
 #: What produced a run besides its scenario: the commit and the PlannerConfig settings changed
-#: (``--set``, :func:`format_settings`; empty for the defaults). Chunks merge only when these
-#: agree. Files written before ``--set`` have a ``retreat_derate`` column instead.
+#: (``--set``, :func:`format_settings`; empty for the defaults). Chunks merge only when their
+#: settings agree, and their commits too unless shared runs bridge them (:func:`merge`). Files
+#: written before ``--set`` have a ``retreat_derate`` column instead.
 PROVENANCE = ("commit", "settings")
 
 
@@ -982,11 +992,9 @@ def _parse(name: str, text: str):
     return json.loads(text) if name == "modes" else kind(text)
 
 
-def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
-    """The runs of a :func:`write_runs` file and the (commit, settings) they came from, the
-    settings as :func:`format_settings` writes them."""
+def _rows(path: Path) -> typing.Iterator[tuple[Run, tuple[str, str]]]:
+    """Each run of a :func:`write_runs` file with the (commit, settings) it came from."""
     names = [f.name for f in dataclasses.fields(Run)]
-    runs, provenance = [], set()
     with open(path, newline="") as f:
         for i, row in enumerate(csv.DictReader(f), start=2):
             if "settings" not in row and "retreat_derate" in row:  # a file from before --set
@@ -996,38 +1004,119 @@ def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
             if missing:
                 raise SystemExit(f"{path}:{i}: missing columns {missing}")
             try:
-                runs.append(Run(**{n: _parse(n, row.get(n, "")) for n in names}))
+                run = Run(**{n: _parse(n, row.get(n, "")) for n in names})
             except ValueError as error:
                 raise SystemExit(f"{path}:{i}: {error}") from None
-            provenance.add(tuple(row[n] for n in PROVENANCE))
-    return runs, provenance
+            yield run, tuple(row[n] for n in PROVENANCE)
 
 
-def merge(directories: list[Path]) -> tuple[list[Run], str, Settings]:
-    """The runs of several results directories, their commit and ``--set`` settings, refused
-    when two hold the same (robot, seed, method) or when they come from different commits or
-    settings (their numbers would not be one planner's)."""
-    runs, provenance, where = [], set(), {}
+def read_runs(path: Path) -> tuple[list[Run], set[tuple[str, str]]]:
+    """The runs of a :func:`write_runs` file and the (commit, settings) they came from, the
+    settings as :func:`format_settings` writes them."""
+    rows = list(_rows(path))
+    return [run for run, _ in rows], {provenance for _, provenance in rows}
+
+
+#: Chunks of different commits merge when, for every (robot, method) they hold, the commits are
+#: linked by chains of at least this many shared runs, each identical in every measure
+#: (:func:`merge`). Closed loops amplify a change of the controller or of the suite's judges
+#: into other closest approaches in most runs, so this is strong evidence, not proof, that the
+#: commits between them changed neither.
+BRIDGE_RUNS = 25
+#: Between the commits of a merged run (the ``commit`` column and the report's header).
+COMMIT_SEPARATOR = " & "
+
+
+class Merged(typing.NamedTuple):
+    """The runs of several chunks, each (robot, seed, method) once."""
+
+    runs: list[Run]
+    #: The chunks' commits, in the order they were read, joined by :data:`COMMIT_SEPARATOR`.
+    commit: str
+    settings: Settings
+    #: Runs shared by two commits' chunks, all identical: (commit, commit) -> count.
+    bridges: dict[tuple[str, str], int]
+
+
+def _disagreement(a: Run, b: Run) -> str | None:
+    """The first measure in which two runs of one scenario and method differ, or None. The wall
+    time is not a measure; an optional one that either run lacks (an older file) is skipped."""
+    for name in (f.name for f in dataclasses.fields(Run) if f.name != "seconds"):
+        x, y = getattr(a, name), getattr(b, name)
+        both_nan = isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y)
+        if x is not None and y is not None and x != y and not both_nan:
+            return f"{name} {x!r} != {y!r}"
+    return None
+
+
+def _linked(nodes: set[str], edges: typing.Iterable[tuple[str, str]]) -> bool:
+    """Whether the ``edges`` join all of ``nodes`` into one group."""
+    group = {node: node for node in nodes}
+
+    def root(node: str) -> str:
+        while group[node] != node:
+            node = group[node]
+        return node
+
+    for a, b in edges:
+        group[root(a)] = root(b)
+    return len({root(node) for node in nodes}) <= 1
+
+
+def merge(directories: list[Path]) -> Merged:
+    """The runs of several results directories, each (robot, seed, method) once, with their
+    commits and ``--set`` settings.
+
+    Refused when the settings differ, when two chunks of one commit hold the same run (the seed
+    ranges overlap), and when chunks of different commits are not *bridged*: their numbers would
+    not be one planner's. Two commits' chunks are bridged by the runs they share (a chunk re-run
+    at the later commit over seeds of the earlier one): every shared run must agree in every
+    measure (:func:`_disagreement`), and for each (robot, method) the commits that ran it must be
+    linked by chains of at least :data:`BRIDGE_RUNS` shared runs of it. Shared runs count once."""
+    chosen: dict[tuple[str, int, str], tuple[Run, str, Path]] = {}
+    shared: dict[tuple[str, str, str, str], int] = {}  # (commit, commit, robot, method) -> runs
+    commits: dict[str, None] = {}
+    settings = set()
     for directory in directories:
         path = directory / RUNS_FILE
         if not path.is_file():
             raise SystemExit(f"--merge: {path} does not exist (run benchmarks/safety.py --out {directory} first)")
-        chunk, chunk_provenance = read_runs(path)
-        for run in chunk:
+        for run, (commit, text) in _rows(path):
+            settings.add(text)
+            commits.update(dict.fromkeys(commit.split(COMMIT_SEPARATOR)))
             key = (run.robot, run.seed, run.method)
-            if key in where:
-                raise SystemExit(f"--merge: {key} is in both {where[key]} and {directory}: chunks must not overlap")
-            where[key] = directory
-        runs += chunk
-        provenance |= chunk_provenance
-    commits = sorted({commit for commit, _ in provenance})
-    if len(commits) > 1:
-        raise SystemExit(f"--merge: the chunks come from different commits {commits}")
-    settings = sorted({text or "the defaults" for _, text in provenance})
+            if key not in chosen:
+                chosen[key] = (run, commit, directory)
+                continue
+            first, first_commit, where = chosen[key]
+            if first_commit == commit:
+                raise SystemExit(f"--merge: {key} is in both {where} and {directory}: chunks of one commit must not overlap")
+            difference = _disagreement(first, run)
+            if difference is not None:
+                raise SystemExit(f"--merge: {key} differs between commit {first_commit} ({where}) and commit {commit} "
+                                 f"({directory}): {difference}. The chunks come from different commits that do not measure "
+                                 "alike: they are not one planner's numbers")
+            pair = tuple(sorted((first_commit, commit)))
+            shared[(*pair, run.robot, run.method)] = shared.get((*pair, run.robot, run.method), 0) + 1
+    if not chosen:
+        raise SystemExit(f"--merge: no runs in {[str(d) for d in directories]}")
     if len(settings) > 1:
-        raise SystemExit(f"--merge: the chunks were run with different --set {settings}")
-    text = next(iter(provenance))[1]
-    return runs, commits[0], parse_settings(text.split(";") if text else ())
+        raise SystemExit(f"--merge: the chunks were run with different --set {sorted(t or 'the defaults' for t in settings)}")
+    for robot, method in dict.fromkeys((r.robot, r.method) for r, _, _ in chosen.values()):
+        holders = {commit for (r, seed, m), (_, commit, _) in chosen.items() if (r, m) == (robot, method)}
+        holders |= {c for (a, b, r, m), n in shared.items() if (r, m) == (robot, method) for c in (a, b)}
+        links = [(a, b) for (a, b, r, m), n in shared.items() if (r, m) == (robot, method) and n >= BRIDGE_RUNS]
+        if not _linked(holders, links):
+            counts = {f"{a} / {b}": n for (a, b, r, m), n in shared.items() if (r, m) == (robot, method)}
+            raise SystemExit(
+                f"--merge: the chunks come from different commits {sorted(holders)}, not bridged for {robot} {method}: "
+                f"shared runs {counts or 'none'}, at least {BRIDGE_RUNS} needed between each pair. Re-run "
+                f"{BRIDGE_RUNS} or more seeds of an earlier chunk at the later commit (--seed, --per-robot) and merge that too")
+    bridges: dict[tuple[str, str], int] = {}
+    for (a, b, _, _), n in shared.items():
+        bridges[(a, b)] = bridges.get((a, b), 0) + n
+    text = next(iter(settings))
+    return Merged([run for run, _, _ in chosen.values()], COMMIT_SEPARATOR.join(commits), parse_settings(text.split(";") if text else ()), bridges)
 
 
 # --------------------------------------------------------------------------------------------
@@ -1142,7 +1231,8 @@ def main(argv: list[str] | None = None) -> None:
     sweep.add_executor_arguments(parser)
     parser.add_argument("--out", type=Path, default=RESULTS, help=f"directory of safety.md, safety.csv and {RUNS_FILE}")
     parser.add_argument("--merge", type=Path, nargs="+", metavar="DIR",
-                        help=f"run nothing: report the {RUNS_FILE} of these directories (disjoint chunks of one commit) together")
+                        help=f"run nothing: report the {RUNS_FILE} of these directories together (disjoint chunks of one commit, "
+                             "or of commits bridged by shared runs)")
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
                         help="change a PlannerConfig setting for every method (repeatable), e.g. escape_horizon=0")
@@ -1163,12 +1253,14 @@ def main(argv: list[str] | None = None) -> None:
     if args.merge:
         if settings:
             parser.error("--merge takes the settings of its chunks: drop --set")
-        runs, commit, settings = merge(args.merge)
+        runs, commit, settings, bridges = merge(args.merge)
         robots = [r for r in ROBOTS if any(run.robot == r for run in runs)]
         methods = tuple(m for m in METHODS if any(run.method == m for run in runs))
         seeds = {robot: len({run.seed for run in runs if run.robot == robot}) for robot in robots}
+        bridged = "".join(f" Commits {a} and {b} agree in every measure of the {n} runs they share."
+                          for (a, b), n in bridges.items())
         command = (f"`python benchmarks/safety.py --merge {' '.join(str(d) for d in args.merge)}`: {len(args.merge)} chunks "
-                   f"of commit {commit}, scenarios per robot {seeds}.")
+                   f"of commit {commit}, scenarios per robot {seeds}.{bridged}")
     else:
         commit = bench.environment()["commit"]
         chosen = args.only or [(robot, args.seed + i) for robot in robots for i in range(args.per_robot)]

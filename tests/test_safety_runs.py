@@ -1,5 +1,6 @@
 """benchmarks/safety.py's per-run records: a large run split in seed chunks and merged gives
-the report of the whole run, and chunks that overlap or mix commits are refused."""
+the report of the whole run; chunks that overlap within a commit, or mix commits without a
+bridge of identical shared runs, are refused."""
 
 import argparse
 import csv
@@ -43,8 +44,8 @@ def test_runs_survive_the_file_exactly(tmp_path, runs):
 
 def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
     chunks = [_chunk(tmp_path / "a", [r for r in runs if r.seed == 0]), _chunk(tmp_path / "b", [r for r in runs if r.seed == 1])]
-    merged, commit, settings = safety.merge(chunks)
-    assert (commit, settings) == ("abc1234", ())
+    merged, commit, settings, bridges = safety.merge(chunks)
+    assert (commit, settings, bridges) == ("abc1234", (), {})
     assert _fields(merged) == _fields(runs)
     assert safety.tables(merged, ["mico2", "ur5"], METHODS) == safety.tables(runs, ["mico2", "ur5"], METHODS)
     # The report names the chunks' commit, not the checkout's that merges them.
@@ -57,14 +58,72 @@ def test_merged_chunks_report_as_the_whole_run(tmp_path, runs):
 def test_overlapping_chunks_are_refused(tmp_path, runs):
     a = _chunk(tmp_path / "a", runs[:3])
     b = _chunk(tmp_path / "b", runs[2:])
-    with pytest.raises(SystemExit, match="chunks must not overlap"):
+    with pytest.raises(SystemExit, match="chunks of one commit must not overlap"):
         safety.merge([a, b])
 
 
-def test_chunks_of_different_commits_are_refused(tmp_path, runs):
+def test_chunks_of_different_commits_are_refused_without_a_bridge(tmp_path, runs):
     a = _chunk(tmp_path / "a", runs[:2], "abc1234")
     b = _chunk(tmp_path / "b", runs[2:], "def5678")
-    with pytest.raises(SystemExit, match="different commits"):
+    with pytest.raises(SystemExit, match="different commits .* not bridged .* shared runs none"):
+        safety.merge([a, b])
+    # Sharing fewer runs than BRIDGE_RUNS is no bridge either.
+    c = _chunk(tmp_path / "c", runs, "def5678")
+    with pytest.raises(SystemExit, match=f"at least {safety.BRIDGE_RUNS} needed"):
+        safety.merge([a, c])
+
+
+@pytest.fixture
+def short_bridges(monkeypatch):
+    """A bridge of one shared run per (robot, method): the fixture's runs are few."""
+    monkeypatch.setattr(safety, "BRIDGE_RUNS", 1)
+
+
+def _seeds(runs, *seeds):
+    return [r for r in runs if r.seed in seeds]
+
+
+def test_chunks_of_commits_bridged_by_identical_runs_merge_as_the_whole_run(tmp_path, runs, short_bridges):
+    """The later commit re-ran seed 1 (its wall times differ) and ran seed 2; the merge counts
+    seed 1 once, names both commits and the bridge, and a merged directory bridges again."""
+    later = [dataclasses.replace(r, seconds=r.seconds + 1.0) for r in _seeds(runs, 1)]
+    new = [dataclasses.replace(r, seed=2) for r in _seeds(runs, 1)]
+    a = _chunk(tmp_path / "a", _seeds(runs, 0, 1), "abc1234")
+    b = _chunk(tmp_path / "b", later + new, "def5678")
+    merged, commit, settings, bridges = safety.merge([a, b])
+    assert commit == "abc1234 & def5678" and settings == ()
+    assert bridges == {("abc1234", "def5678"): len(later)}
+    assert _fields(merged) == _fields(runs + new)
+    safety.report(merged, ["mico2", "ur5"], METHODS, "merged", tmp_path / "ab", commit, settings)
+    # The merged directory is one chunk of "abc1234 & def5678"; a third commit bridges to it.
+    c = _chunk(tmp_path / "c", [dataclasses.replace(r, seconds=0.5) for r in new], "0badc0d")
+    again = safety.merge([tmp_path / "ab", c])
+    assert again.commit == "abc1234 & def5678 & 0badc0d" and _fields(again.runs) == _fields(runs + new)
+    # A chain of bridges links commits that share no run themselves.
+    d = _chunk(tmp_path / "d", new + [dataclasses.replace(r, seed=3) for r in new], "0badc0d")
+    assert len(safety.merge([a, b, d]).runs) == len(runs) + 2 * len(new)
+
+
+def test_a_bridge_that_measures_differently_is_refused_by_name(tmp_path, runs, short_bridges):
+    a = _chunk(tmp_path / "a", runs, "abc1234")
+    first = runs[0]
+    moved = _chunk(tmp_path / "b", [dataclasses.replace(first, min_distance=first.min_distance + 1e-9)], "def5678")
+    with pytest.raises(SystemExit, match=r"differs between commit abc1234 .* and commit def5678 .*: min_distance"):
+        safety.merge([a, moved])
+    # A measure the older file lacks is not compared; one the newer file records differently is.
+    older = _chunk(tmp_path / "c", [dataclasses.replace(first, goal_distance=None)], "0badc0d")
+    assert len(safety.merge([a, older]).runs) == len(runs)
+    arrived = _chunk(tmp_path / "d", [dataclasses.replace(first, arrived=not first.arrived)], "0badc0d")
+    with pytest.raises(SystemExit, match="arrived"):
+        safety.merge([a, arrived])
+
+
+def test_every_robot_and_method_needs_its_own_bridge(tmp_path, runs, short_bridges):
+    """A bridge of QP + SSM runs says nothing about pinv's: the later commit's pinv runs are refused."""
+    a = _chunk(tmp_path / "a", _seeds(runs, 0), "abc1234")
+    bridge = [r for r in _seeds(runs, 0) if r.method == "qp_ssm"]
+    b = _chunk(tmp_path / "b", bridge + _seeds(runs, 1), "def5678")
+    with pytest.raises(SystemExit, match=r"not bridged for \w+ pinv"):
         safety.merge([a, b])
 
 
@@ -77,8 +136,8 @@ def test_chunks_of_different_planner_settings_are_refused(tmp_path, runs):
         safety.merge([a, b])
     c = _chunk(tmp_path / "c", runs[2:], settings=off)
     d = _chunk(tmp_path / "d", runs[:2], settings=safety.parse_settings(["retreat_derate=0.5", "escape_horizon=0.0"]))
-    merged, _, settings = safety.merge([c, d])
-    assert len(merged) == len(runs) and settings == off
+    merged = safety.merge([c, d])
+    assert len(merged.runs) == len(runs) and merged.settings == off
 
 
 def test_settings_name_real_numeric_config_fields():
@@ -110,8 +169,8 @@ def test_a_file_from_before_settings_reads_its_retreat_derate(tmp_path, runs):
         writer = csv.DictWriter(f, fieldnames=[k if k != "settings" else "retreat_derate" for k in rows[0]])
         writer.writeheader()
         writer.writerows({**{k: v for k, v in row.items() if k != "settings"}, "retreat_derate": "0.0"} for row in rows)
-    merged, _, settings = safety.merge([path.parent])
-    assert settings == (("retreat_derate", 0.0),) and _fields(merged) == _fields(runs)
+    merged = safety.merge([path.parent])
+    assert merged.settings == (("retreat_derate", 0.0),) and _fields(merged.runs) == _fields(runs)
 
 
 def test_a_missing_or_damaged_file_names_itself(tmp_path, runs):
