@@ -23,7 +23,9 @@ Everything is measured against the TRUE arm (:func:`vpf_qp.distance.capsule_dist
 ``d_safe`` (< d_safe - ``BREACH_TOLERANCE``), SSM violations (the planner's own separation
 below its S_p while the task moves: ``ssm_scale > 0`` and a joint faster than 1e-3 rad/s;
 QP+SSM only), protective stops (after the first frame: every run starts stale), arrival (at the joint goal's pose and at rest, as in
-:mod:`vpf_qp.sim`) and time to goal. A run lasts until the person's motion has ended and the
+:mod:`vpf_qp.sim`), time to goal, and the arm's own approach while below d_safe
+(:attr:`Run.arm_approach`: whether a breach is the arm's doing or a person coming to an arm that
+stood or drew back). A run lasts until the person's motion has ended and the
 arm has arrived, or until the scenario's duration.
 
 Survivability (:func:`certain_breach`), judged per run from the run's own state: a run is
@@ -153,6 +155,9 @@ MOVING = 1e-3
 #: A run that did not arrive but ended this close to its goal (m) was still converging when its
 #: time allowance ran out: the slow-fast-slow tail, not a stall.
 NEAR_GOAL = 0.05
+#: An arm closing on the person slower than this (m/s, :attr:`Run.arm_approach`) stands: the
+#: breach is the person's coming, not the arm's.
+ARM_STILL = 1e-3
 #: Latest onset of the person's motion (s): the slow-fast-slow start has barely moved the arm by then.
 ONSET_MAX = 1.5
 KINDS = ("fast", "slow", "stopping", "retreating", "lunge")
@@ -640,6 +645,12 @@ class Run:
     #: The end effector's distance (m) from the goal position at the run's last tick: how far a
     #: run that did not arrive still had to go. None: the runs files of commits before it.
     goal_distance: float | None = None
+    #: The fastest the arm itself closed on the person's true arm (m/s) at a tick below d_safe:
+    #: the true distance's rate of change under that tick's command, the person held still. At
+    #: most 0: the person came to an arm that stood or drew back, the outcome speed and
+    #: separation monitoring accepts (ISO/TS 15066: the robot stopped before contact). None:
+    #: never below d_safe, or a runs file from before the field.
+    arm_approach: float | None = None
 
 
 @dataclass
@@ -693,7 +704,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     i_frame, work = 0, None
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
-    k, ends0, moved_at_onset = 0, None, 0.0
+    k, ends0, moved_at_onset, arm_approach = 0, None, 0.0, -math.inf
     react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames),
              "detected": detected_at(case, frames)} if judge != "none" else {}
     states = {}
@@ -711,7 +722,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
             ends0 = np.concatenate((A, B)).copy()
         if t <= case.onset:  # how far the arm is from its start pose when the person sets off
             moved_at_onset = float(np.linalg.norm(np.concatenate((A, B)) - ends0, axis=1).max())
-        work = capsule_distances(A, B, R, _arm_set(case.joints(t)), out=work, check=False)
+        person = _arm_set(case.joints(t))
+        work = capsule_distances(A, B, R, person, out=work, check=False)
         d = float(work.distance.min())
         min_d = min(min_d, d)
         pose = robot.ee_placement()
@@ -738,6 +750,10 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
             record.mode.append(info.mode)
             record.age.append(min(float(info.tracker_age), 1.0))
             record.state.append((q.copy(), dq_prev.copy()))
+        if d < config.d_safe and finite:  # the arm's own share of the closing: move it, hold the person
+            robot.update(robot.integrate(q, dq, dt), check=False)
+            ahead = capsule_distances(*robot.capsule_segments(), person, check=False)
+            arm_approach = max(arm_approach, (d - float(ahead.distance.min())) / dt)
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:
@@ -767,6 +783,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
         causal_escape=bool(escape), detected_escape=bool(detected_escape), goal_distance=goal_distance,
+        arm_approach=arm_approach if math.isfinite(arm_approach) else None,
     )
 
 
@@ -816,6 +833,9 @@ def summarise(runs: list[Run]) -> dict:
         "breaches": breaches,
         "breach_rate_low": low,
         "breach_rate_high": high,
+        # None for runs files from before the measure: their breaches cannot be split.
+        "breaches_arm_closing": (sum(r.breach and r.arm_approach > ARM_STILL for r in runs)
+                                 if all(r.arm_approach is not None for r in runs if r.breach) else None),
         "below_d_safe": sum(r.min_distance < PlannerConfig().d_safe for r in runs),
         "ssm_violations": sum(r.ssm_violations > 0 for r in runs),
         "protective_stops": sum(r.protective_stops > 0 for r in runs),
@@ -830,7 +850,7 @@ def summarise(runs: list[Run]) -> dict:
 
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
-    ("breach_rate_low", "breach rate, 95 % CI"), ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
+    ("breach_rate_low", "breach rate, 95 % CI"), ("breaches_arm_closing", "of them, arm closing"), ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
     ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("time_to_goal_median", "t goal med. (s)"),
     ("min_distance", "min dist (m)"),
 ]
@@ -839,6 +859,8 @@ COLUMNS = [
 def _cell(key: str, value, method: str, summary: dict) -> str:
     if key == "ssm_violations" and not METHODS[method][2]:
         return "n/a"
+    if value is None:
+        return "-"
     if key == "breach_rate_low":
         return "-" if math.isnan(value) else f"{100 * value:.1f}-{100 * summary['breach_rate_high']:.1f} %"
     if isinstance(value, float):
@@ -907,10 +929,11 @@ def failures(runs: list[Run]) -> str:
         what = "collision" if r.collision else "breach"
         modes = ", ".join(f"{m} {c}" for m, c in sorted(r.modes.items(), key=lambda x: -x[1]))
         causal, detected = verdict(r), {True: "escape", False: "lost", None: "-"}[r.detected_escape]
+        approach = "-" if r.arm_approach is None else f"{r.arm_approach:.3f}"
         lines.append(f"| {r.robot} | {r.seed} | {r.kind} | {r.peak_speed:.2f} | {r.dropout:.2f} | {causal} | {detected} | {what} | "
-                     f"{r.min_distance:.3f} | {modes} |")
-    table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | detection rule | outcome | min dist (m) | steps per mode |",
-             "|---|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
+                     f"{r.min_distance:.3f} | {approach} | {modes} |")
+    table = ["| robot | seed | kind | peak hand m/s | dropout | causal rule | detection rule | outcome | min dist (m) | "
+             "arm approach (m/s) | steps per mode |", "|---|---|---|---|---|---|---|---|---|---|---|", *lines] if lines else ["None."]
     kinds = []
     for kind, rs in sorted(stalled.items()):
         left = [r.goal_distance for r in rs if r.goal_distance is not None]
@@ -1185,7 +1208,9 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Unsurvivable: a certain breach of d_safe proven from the run's own joint state (benchmarks/safety.py, "
+        f"moved. Arm closing: breaches in which the arm itself closed on the person faster than {ARM_STILL} m/s while "
+        "below d_safe (the distance's rate under the tick's command, the person held still); the others are a person "
+        "coming to an arm that stood or drew back. Unsurvivable: a certain breach of d_safe proven from the run's own joint state (benchmarks/safety.py, "
         "certain_breach) at the delivery of the first frame that shows the motion (causal) or at the onset itself "
         "(clairvoyant). Escape shown: under the causal rule, the run kept d_safe or an admissible joint command "
         "sequence from that state keeps it against the true motion (find_escape); undecided: neither a proof nor an "

@@ -234,3 +234,15 @@ def test_runs_that_did_not_arrive_say_how_far_from_the_goal_they_ended(runs):
     assert "| fast | 3 |" in text and text.rstrip().endswith("| 0.020 | 2 |")  # median 0.02 m, two within 5 cm
     old = safety.failures([dataclasses.replace(r, goal_distance=None) for r in stalled])
     assert old.rstrip().endswith("| - | - |")  # a runs file from before the field
+
+
+def test_breaches_split_by_whether_the_arm_was_closing(runs):
+    base = dataclasses.replace(runs[0], breach=True, min_distance=0.01, survivable=True, causal_survivable=True,
+                               causal_escape=True, detected_escape=True)
+    split = [dataclasses.replace(base, seed=100 + i, arm_approach=v) for i, v in enumerate((-0.2, 0.0, 0.0005, 0.03))]
+    assert safety.summarise(split)["breaches_arm_closing"] == 1  # only 3 cm/s is the arm's doing
+    old = split + [dataclasses.replace(base, seed=200, arm_approach=None)]  # a file from before the measure
+    assert safety.summarise(old)["breaches_arm_closing"] is None
+    lines = safety.tables(old, [base.robot], (base.method,))[0].splitlines()
+    column = [c.strip() for c in lines[2].split("|")].index("of them, arm closing")
+    assert [c.strip() for c in lines[4].split("|")][column] == "-"

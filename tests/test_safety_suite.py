@@ -5,6 +5,7 @@ Short scenarios: the person sets off within 1.5 s and the run ends 1 s after its
 on each other robot, on two worker processes.
 """
 
+import dataclasses
 import multiprocessing
 import sys
 from pathlib import Path
@@ -252,6 +253,32 @@ def test_most_runs_are_decided(runs):
     """The proof and the escape search between them settle all but a few of the runs."""
     undecided = [r for r in runs if safety.verdict(r) == "undecided"]
     assert len(undecided) <= 0.08 * len(runs), len(undecided)
+
+
+def test_the_arm_approach_is_measured_exactly_where_a_run_went_below_d_safe(runs):
+    d_safe = PlannerConfig().d_safe
+    inside = [r for r in runs if r.min_distance < d_safe]
+    assert inside and all(r.arm_approach is not None and np.isfinite(r.arm_approach) for r in inside)
+    assert all(r.arm_approach is None for r in runs if r.min_distance >= d_safe)
+
+
+def test_the_arm_approach_is_the_arms_own_share_of_the_closing():
+    """mico2 257, a lunge, with the arm held at rest: the person closes the gap, the measure
+    says the arm did not (0 exactly). Driven at 0.05 rad/s a joint, the arm moves, and the measure
+    stays within what the joints can do (a link point within 1 m of every axis), far below the
+    1.8 m/s hand's share."""
+    robot = load_robot("mico2")
+    case = safety.draw_case(robot, 257, short=True)
+    planner = safety.make_planner(robot, "qp_ssm")
+    step = planner.step
+    planner.step = lambda *args, **kwargs: dataclasses.replace(step(*args, **kwargs), dq=np.zeros(robot.nv))
+    still = safety.run_case(robot, planner, case, "qp_ssm", judge="none")
+    assert still.min_distance < PlannerConfig().d_safe and still.arm_approach == 0.0
+    driven = np.full(robot.nv, 0.05)
+    planner.step = lambda *args, **kwargs: dataclasses.replace(step(*args, **kwargs), dq=driven)
+    moving = safety.run_case(robot, planner, case, "qp_ssm", judge="none")
+    assert case.peak_speed > 1.5 and moving.min_distance < PlannerConfig().d_safe
+    assert 0.0 < abs(moving.arm_approach) <= 1.0 * np.abs(driven).sum()
 
 
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
