@@ -241,9 +241,11 @@ def environment() -> dict[str, str]:
     root = Path(__file__).resolve().parents[1]
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "vpf_qp", "solvers", "robots"], cwd=root,
-                               capture_output=True, text=True).stdout.strip()
-        commit = (commit or "?") + (" + uncommitted package changes" if dirty else "")
+        # The benchmarks measure as much as the package does: a chunk of the safety suite run
+        # from an edited benchmarks/safety.py is not that commit's.
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "vpf_qp", "solvers", "robots", "benchmarks/*.py"],
+                               cwd=root, capture_output=True, text=True).stdout.strip()
+        commit = (commit or "?") + (" + uncommitted changes" if dirty else "")
     except OSError:
         commit = "?"
     return {
