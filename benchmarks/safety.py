@@ -63,7 +63,8 @@ from there still knows where the hand will go.
     python benchmarks/safety.py [--per-robot 75] [--robots mico2,jaco2,panda,ur5] [--seed 0]
                                 [--only mico2:183,jaco2:289] [--executor dask|serial]
                                 [--scheduler tcp://host:8786] [--workers 2]
-                                [--methods qp_ssm,qp,pinv,vpf] [--set escape_horizon=0] [--figure]
+                                [--methods qp_ssm,qp,pinv,vpf] [--set escape_horizon=0] [--late-arrivals]
+                                [--figure]
 
 ``--set NAME=VALUE`` (repeatable) changes one :class:`~vpf_qp.PlannerConfig` setting for every
 method: two runs of the same seeds at one commit, one with a setting changed, compare that
@@ -651,6 +652,12 @@ class Run:
     #: separation monitoring accepts (ISO/TS 15066: the robot stopped before contact). None:
     #: never below d_safe, or a runs file from before the field.
     arm_approach: float | None = None
+    #: The time to goal (s) when a run that reached its end without arriving, the person's
+    #: motion over, is given the time the reach takes without a person from where the person
+    #: left the arm plus 4 s, the same margin (the run's own allowance is the reach from its
+    #: start, which a person who pushed the arm back leaves short); otherwise ``time_to_goal``.
+    #: nan: it did not arrive. None: not asked (``--late-arrivals``) or a file from before it.
+    late_arrival: float | None = None
 
 
 @dataclass
@@ -680,8 +687,49 @@ def make_planner(robot, method: str, settings: Settings = ()) -> vpf_qp.Planner:
     return vpf_qp.Planner(robot, config, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
 
 
-def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
-             frames=None, record: Record | None = None, dt: float = DT, judge: str = "breached") -> Run:
+def _feed(tracker: SkeletonTracker, frames: list, i_frame: int, t: float) -> int:
+    """Give ``tracker`` the frames delivered by ``t`` from ``frames[i_frame:]``; the next index."""
+    while i_frame < len(frames) and frames[i_frame].delivery <= t:
+        tracker.update(frames[i_frame].capture, frames[i_frame].joints)
+        i_frame += 1
+    return i_frame
+
+
+def _goal_reached(robot, goal_pose: pin.SE3, config: PlannerConfig) -> tuple[bool, float]:
+    """After ``robot.update``: whether the end effector is at ``goal_pose`` within the config's
+    tolerances, and its distance from the goal position (m)."""
+    pose = robot.ee_placement()
+    distance = float(np.linalg.norm(goal_pose.translation - pose.translation))
+    turn = np.linalg.norm(pin.log3(goal_pose.rotation @ pose.rotation.T))
+    return bool(distance <= config.goal_tolerance and turn <= config.goal_rot_tolerance), distance
+
+
+def _late_arrival(robot, planner: vpf_qp.Planner, case: Case, q_left: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                  tick: int, i_frame: int, dt: float) -> float:
+    """When a run that has not arrived by its end (tick ``tick``, state ``q``, last command ``dq``,
+    ``i_frame`` frames fed) arrives if given the time the reach takes without a person from
+    where the person left the arm (``q_left``, at the end of their motion) plus 4 s: the closed
+    loop continued until then, nothing else measured. nan if it does not arrive by then, or when
+    that allowance ends before the run's."""
+    alone = free_reach_time(robot, dataclasses.replace(random_human_arm(robot, case.seed), q_start=q_left))
+    stop = int(math.floor((case.human_end + alone + 4.0) / dt + 1e-9)) + 1
+    # The stream draws its frames in capture order: the longer list begins with the run's own.
+    frames = case.stream().frames(0.0, stop * dt)
+    goal_pose = robot.ee_pose(case.q_goal)
+    for k in range(tick, stop):
+        t = k * dt
+        i_frame = _feed(planner.tracker, frames, i_frame, t)
+        robot.update(q, check=False)
+        at_goal, _ = _goal_reached(robot, goal_pose, planner.config)
+        dq = np.asarray(planner.step(q, case.q_goal, (), dt, now=t).dq, dtype=float)
+        if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:
+            return t
+        q = robot.integrate(q, dq, dt)
+    return math.nan
+
+
+def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=None, record: Record | None = None,
+             dt: float = DT, judge: str = "breached", late: bool = False) -> Run:
     """Closed loop of ``planner`` (its tracker fed from the case's stream) on ``case``.
 
     ``frames`` replaces the stream's frames (the dropped-stream figure); ``record`` collects the
@@ -692,11 +740,14 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     (every run counts as survivable, with an escape). A causally survivable run that went below
     d_safe also gets an escape search from its state at :func:`seen_at` (:func:`find_escape`):
     ``causal_escape`` says whether survival was shown, not just a loss not proven. One with that
-    escape gets a second search, from its state at :func:`detected_at` (``detected_escape``)."""
+    escape gets a second search, from its state at :func:`detected_at` (``detected_escape``).
+    ``late``: a run that reached its end without arriving or colliding, the person's motion
+    over, is continued by :func:`_late_arrival` (``late_arrival``; not with ``frames``)."""
     start = time.perf_counter()
     planner.reset()
     planner.tracker.reset()
     config = planner.config
+    frames_given = frames
     frames = case.stream().frames(0.0, case.duration) if frames is None else frames
     goal_pose = robot.ee_pose(case.q_goal)
     q, dq_prev = case.q_start.copy(), np.zeros(robot.nv)
@@ -707,15 +758,15 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
     k, ends0, moved_at_onset, arm_approach = 0, None, 0.0, -math.inf
     react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames),
              "detected": detected_at(case, frames)} if judge != "none" else {}
-    states = {}
+    states, q_left = {}, None
     for k in range(n):
         t = k * dt
         for rule, at in react.items():  # the state the loop is in when it could first react
             if rule not in states and t >= at:
                 states[rule] = (q.copy(), dq_prev.copy(), k)
-        while i_frame < len(frames) and frames[i_frame].delivery <= t:
-            planner.tracker.update(frames[i_frame].capture, frames[i_frame].joints)
-            i_frame += 1
+        if q_left is None and t >= case.human_end:  # where the person left the arm
+            q_left = q.copy()
+        i_frame = _feed(planner.tracker, frames, i_frame, t)
         robot.update(q, check=False)
         A, B, R = robot.capsule_segments()
         if ends0 is None:
@@ -726,10 +777,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
         work = capsule_distances(A, B, R, person, out=work, check=False)
         d = float(work.distance.min())
         min_d = min(min_d, d)
-        pose = robot.ee_placement()
-        goal_distance = float(np.linalg.norm(goal_pose.translation - pose.translation))
-        at_goal = (goal_distance <= config.goal_tolerance
-                   and np.linalg.norm(pin.log3(goal_pose.rotation @ pose.rotation.T)) <= config.goal_rot_tolerance)
+        at_goal, goal_distance = _goal_reached(robot, goal_pose, config)
 
         step = planner.step(q, case.q_goal, (), dt, now=t)
         info, dq = step.info, np.asarray(step.dq, dtype=float)
@@ -775,15 +823,20 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *,
                       and find_escape(robot, case, *states["causal_survivable"], n - 1, d_safe, dt) is not None)
     detected_escape = kept or (escape and "detected" in states
                                and find_escape(robot, case, *states["detected"], n - 1, d_safe, dt) is not None)
+    late = late and frames_given is None
+    ran_out = k == n - 1 and min_d >= 0.0 and finite and math.isnan(arrival) and q_left is not None
+    late_arrival = (None if not late else _late_arrival(robot, planner, case, q_left, q, dq_prev, n, i_frame, dt)
+                    if ran_out else arrival)
+    seconds = time.perf_counter() - start
     return Run(
         robot=case.robot, seed=case.seed, kind=case.kind, method=method, survivable=verdicts.get("survivable", True),
         min_distance=min_d, collision=min_d < 0.0, breach=min_d < config.d_safe - BREACH_TOLERANCE,
         ssm_violations=ssm_violations, protective_stops=stops, arrived=not math.isnan(arrival),
         time_to_goal=arrival, finite=finite, accel_excess=max(accel_excess, 0.0), steps=k + 1,
-        seconds=time.perf_counter() - start, peak_speed=case.peak_speed, dropout=case.dropout,
+        seconds=seconds, peak_speed=case.peak_speed, dropout=case.dropout,
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
         causal_escape=bool(escape), detected_escape=bool(detected_escape), goal_distance=goal_distance,
-        arm_approach=arm_approach if math.isfinite(arm_approach) else None,
+        arm_approach=arm_approach if math.isfinite(arm_approach) else None, late_arrival=late_arrival,
     )
 
 
@@ -795,9 +848,11 @@ _PLANNERS: dict = {}
 
 
 def evaluate(task: tuple) -> list[Run]:
-    """Every method on the scenario (robot, seed, methods, short[, settings]): one worker task."""
+    """Every method on the scenario (robot, seed, methods, short[, settings[, late]]): one worker
+    task (``late``: :func:`run_case`'s, for the runs that did not arrive)."""
     name, seed, methods, short, *rest = task
     settings = rest[0] if rest else ()
+    late = rest[1] if len(rest) > 1 else False
     if name not in _ROBOTS:
         _ROBOTS[name] = load_robot(name)
     robot = _ROBOTS[name]
@@ -807,7 +862,7 @@ def evaluate(task: tuple) -> list[Run]:
         key = (name, method, settings)
         if key not in _PLANNERS:
             _PLANNERS[key] = make_planner(robot, method, settings)
-        runs.append(run_case(robot, _PLANNERS[key], case, method))
+        runs.append(run_case(robot, _PLANNERS[key], case, method, late=late))
     return runs
 
 
@@ -841,6 +896,9 @@ def summarise(runs: list[Run]) -> dict:
         "protective_stops": sum(r.protective_stops > 0 for r in runs),
         "arrivals": sum(r.arrived for r in runs),
         "arrival_rate": (sum(r.arrived for r in runs) / n) if n else math.nan,
+        # None unless every run was given the allowance from where the person left the arm.
+        "late_arrivals": (sum(math.isfinite(r.late_arrival) for r in runs)
+                          if all(r.late_arrival is not None for r in runs) else None),
         "time_to_goal_median": float(np.median(times)) if times else math.nan,
         "min_distance": min((r.min_distance for r in runs), default=math.inf),
         "nonfinite": sum(not r.finite for r in runs),
@@ -851,7 +909,7 @@ def summarise(runs: list[Run]) -> dict:
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
     ("breach_rate_low", "breach rate, 95 % CI"), ("breaches_arm_closing", "of them, arm closing"), ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
-    ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("time_to_goal_median", "t goal med. (s)"),
+    ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("late_arrivals", "arrivals, later allowance"), ("time_to_goal_median", "t goal med. (s)"),
     ("min_distance", "min dist (m)"),
 ]
 
@@ -938,12 +996,14 @@ def failures(runs: list[Run]) -> str:
     for kind, rs in sorted(stalled.items()):
         left = [r.goal_distance for r in rs if r.goal_distance is not None]
         near = f"{sum(d <= NEAR_GOAL for d in left)}" if left else "-"
+        later = (f"{sum(math.isfinite(r.late_arrival) for r in rs)}" if all(r.late_arrival is not None for r in rs) else "-")
         kinds.append(f"| {kind} | {len(rs)} | {np.median([r.min_distance for r in rs]):.3f} | "
-                     f"{f'{np.median(left):.3f}' if left else '-'} | {near} |")
+                     f"{f'{np.median(left):.3f}' if left else '-'} | {near} | {later} |")
     table += ["", "Survivable runs with no collision or breach that did not arrive, by kind, and how far from the goal "
               f"they ended (within {NEAR_GOAL} m: still converging when the time allowance ran out):", "",
               "| kind | runs | min dist (m, median) | goal distance at the end (m, median) | "
-              f"within {NEAR_GOAL} m of the goal |", "|---|---|---|---|---|", *kinds] if kinds else []
+              f"within {NEAR_GOAL} m of the goal | arrive with the later allowance |", "|---|---|---|---|---|---|",
+              *kinds] if kinds else []
     return "\n".join([*table, ""])
 
 
@@ -1208,7 +1268,9 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        f"moved. Arm closing: breaches in which the arm itself closed on the person faster than {ARM_STILL} m/s while "
+        "moved. Arrivals, later allowance (--late-arrivals): a run that did not arrive given as long as the reach takes "
+        "without a person from where the person left the arm, plus 4 s. "
+        f"Arm closing: breaches in which the arm itself closed on the person faster than {ARM_STILL} m/s while "
         "below d_safe (the distance's rate under the tick's command, the person held still); the others are a person "
         "coming to an arm that stood or drew back. Unsurvivable: a certain breach of d_safe proven from the run's own joint state (benchmarks/safety.py, "
         "certain_breach) at the delivery of the first frame that shows the motion (causal) or at the onset itself "
@@ -1261,6 +1323,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--figure", action="store_true", help=f"also write {FIGURE.relative_to(ROOT)}")
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
                         help="change a PlannerConfig setting for every method (repeatable), e.g. escape_horizon=0")
+    parser.add_argument("--late-arrivals", action="store_true",
+                        help="continue each run that did not arrive by its end, for the time the reach takes without a person "
+                             "from where the person left the arm plus 4 s (late_arrival; about doubles those runs' cost)")
     parser.add_argument("--retreat-derate", type=float, default=None,
                         help="--set retreat_derate=X (0: no braking-distance bound; default: the config's)")
     args = parser.parse_args(argv)
@@ -1289,7 +1354,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         commit = bench.environment()["commit"]
         chosen = args.only or [(robot, args.seed + i) for robot in robots for i in range(args.per_robot)]
-        tasks = [(robot, seed, methods, False, settings) for robot, seed in chosen]
+        tasks = [(robot, seed, methods, False, settings, args.late_arrivals) for robot, seed in chosen]
         start = time.perf_counter()
         results = sweep.map_runs(evaluate, tasks, **sweep.executor_options(args), label="safety suite",
                                  note=lambda task: f"{task[0]} seed {task[1]}")
@@ -1302,7 +1367,7 @@ def main(argv: list[str] | None = None) -> None:
         command = (
             f"`python benchmarks/safety.py {selection} "
             f"--executor {args.executor}{'' if args.workers is None else f' --workers {args.workers}'} --methods {','.join(methods)}"
-            f"{''.join(f' --set {name}={value!r}' for name, value in settings)}`: {len(tasks)} scenarios x {len(methods)} methods, "
+            f"{''.join(f' --set {name}={value!r}' for name, value in settings)}{' --late-arrivals' if args.late_arrivals else ''}`: {len(tasks)} scenarios x {len(methods)} methods, "
             f"dt = {DT} s, {wall:.0f} s wall ({per_scenario:.2f} s per scenario, {sum(r.seconds for r in runs):.0f} s of runs). "
             f"The full run (--per-robot 10000, {len(robots)} robots) would take about {full_hours:.1f} h here; "
             f"it can be run in seed chunks (--seed, --out) on several machines and joined with --merge."

@@ -231,9 +231,9 @@ def test_runs_that_did_not_arrive_say_how_far_from_the_goal_they_ended(runs):
     stalled = [dataclasses.replace(base, seed=100 + i, survivable=True, breach=False, collision=False, arrived=False,
                                    kind="fast", goal_distance=d) for i, d in enumerate((0.01, 0.02, 0.4))]
     text = safety.failures(stalled)
-    assert "| fast | 3 |" in text and text.rstrip().endswith("| 0.020 | 2 |")  # median 0.02 m, two within 5 cm
+    assert "| fast | 3 |" in text and text.rstrip().endswith("| 0.020 | 2 | - |")  # median 0.02 m, two within 5 cm
     old = safety.failures([dataclasses.replace(r, goal_distance=None) for r in stalled])
-    assert old.rstrip().endswith("| - | - |")  # a runs file from before the field
+    assert old.rstrip().endswith("| - | - | - |")  # a runs file from before the field
 
 
 def test_breaches_split_by_whether_the_arm_was_closing(runs):
@@ -246,3 +246,22 @@ def test_breaches_split_by_whether_the_arm_was_closing(runs):
     lines = safety.tables(old, [base.robot], (base.method,))[0].splitlines()
     column = [c.strip() for c in lines[2].split("|")].index("of them, arm closing")
     assert [c.strip() for c in lines[4].split("|")][column] == "-"
+
+
+def test_arrivals_with_the_later_allowance_count_only_runs_that_were_given_it(runs):
+    """late_arrival is the time to goal once a run that did not arrive is given the reach from
+    where the person left it (nan: not then either); a set with a run not given it has no count."""
+    base = dataclasses.replace(runs[0], survivable=True, breach=False, collision=False, kind="fast")
+    given = [dataclasses.replace(base, seed=100 + i, arrived=arrived, time_to_goal=t, late_arrival=late)
+             for i, (arrived, t, late) in enumerate(((True, 9.0, 9.0), (False, math.nan, 31.5), (False, math.nan, math.nan)))]
+    summary = safety.summarise(given)
+    assert (summary["arrivals"], summary["late_arrivals"]) == (1, 2)
+    assert safety.summarise(given + [dataclasses.replace(base, seed=200, late_arrival=None)])["late_arrivals"] is None
+    assert safety.failures(given).rstrip().endswith("| 1 |")  # of the two that did not arrive in time, one later
+
+
+def test_late_arrivals_is_asked_for_on_the_command_line(tmp_path):
+    safety.main(["--only", "ur5:1", "--executor", "serial", "--methods", "pinv", "--late-arrivals", "--out", str(tmp_path)])
+    back, _ = safety.read_runs(tmp_path / safety.RUNS_FILE)
+    assert all(r.late_arrival is not None for r in back)
+    assert "--late-arrivals`" in (tmp_path / "safety.md").read_text()

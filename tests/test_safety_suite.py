@@ -281,6 +281,20 @@ def test_the_arm_approach_is_the_arms_own_share_of_the_closing():
     assert 0.0 < abs(moving.arm_approach) <= 1.0 * np.abs(driven).sum()
 
 
+def test_a_run_given_the_later_allowance_arrives_and_keeps_its_measures():
+    """mico2 264, a fast reach that pushed the arm back, ended 6 mm from its goal when its
+    allowance (built on the reach from its start) ran out. Continued for the reach from where
+    the person left it, it arrives; every measure of the run itself stays as it was."""
+    robot = load_robot("mico2")
+    planner = safety.make_planner(robot, "qp_ssm")
+    case = safety.draw_case(robot, 264)
+    run = safety.run_case(robot, planner, case, "qp_ssm", judge="none")
+    later = safety.run_case(robot, planner, case, "qp_ssm", judge="none", late=True)
+    assert not run.arrived and run.goal_distance < safety.NEAR_GOAL and run.late_arrival is None
+    assert case.duration < later.late_arrival < np.inf
+    assert safety._disagreement(run, dataclasses.replace(later, late_arrival=None)) is None
+
+
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
     assert all(r.ssm_violations == 0 for r in runs), [(r.robot, r.seed) for r in runs if r.ssm_violations]
 
