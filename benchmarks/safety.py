@@ -908,9 +908,10 @@ def summarise(runs: list[Run]) -> dict:
 
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
-    ("breach_rate_low", "breach rate, 95 % CI"), ("breaches_arm_closing", "of them, arm closing"), ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
-    ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("late_arrivals", "arrivals, later allowance"), ("time_to_goal_median", "t goal med. (s)"),
-    ("min_distance", "min dist (m)"),
+    ("breach_rate_low", "breach rate, 95 % CI"), ("breaches_arm_closing", "of them, arm closing"),
+    ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
+    ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("late_arrivals", "arrivals, later allowance"),
+    ("time_to_goal_median", "t goal med. (s)"), ("min_distance", "min dist (m)"),
 ]
 
 
