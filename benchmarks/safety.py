@@ -704,8 +704,8 @@ def _goal_reached(robot, goal_pose: pin.SE3, config: PlannerConfig) -> tuple[boo
     return bool(distance <= config.goal_tolerance and turn <= config.goal_rot_tolerance), distance
 
 
-def _late_arrival(robot, planner: vpf_qp.Planner, case: Case, q_left: np.ndarray, q: np.ndarray, dq: np.ndarray,
-                  tick: int, i_frame: int, dt: float) -> float:
+def _late_arrival(robot, planner: vpf_qp.Planner, case: Case, goal_pose: pin.SE3, q_left: np.ndarray, q: np.ndarray,
+                  dq: np.ndarray, tick: int, i_frame: int, dt: float) -> float:
     """When a run that has not arrived by its end (tick ``tick``, state ``q``, last command ``dq``,
     ``i_frame`` frames fed) arrives if given the time the reach takes without a person from
     where the person left the arm (``q_left``, at the end of their motion) plus 4 s: the closed
@@ -715,7 +715,6 @@ def _late_arrival(robot, planner: vpf_qp.Planner, case: Case, q_left: np.ndarray
     stop = int(math.floor((case.human_end + alone + 4.0) / dt + 1e-9)) + 1
     # The stream draws its frames in capture order: the longer list begins with the run's own.
     frames = case.stream().frames(0.0, stop * dt)
-    goal_pose = robot.ee_pose(case.q_goal)
     for k in range(tick, stop):
         t = k * dt
         i_frame = _feed(planner.tracker, frames, i_frame, t)
@@ -825,7 +824,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
                                and find_escape(robot, case, *states["detected"], n - 1, d_safe, dt) is not None)
     late = late and frames_given is None
     ran_out = k == n - 1 and min_d >= 0.0 and finite and math.isnan(arrival) and q_left is not None
-    late_arrival = (None if not late else _late_arrival(robot, planner, case, q_left, q, dq_prev, n, i_frame, dt)
+    late_arrival = (None if not late else _late_arrival(robot, planner, case, goal_pose, q_left, q, dq_prev, n, i_frame, dt)
                     if ran_out else arrival)
     seconds = time.perf_counter() - start
     return Run(
