@@ -175,6 +175,20 @@ class PlannerConfig:
     * ``stagnation_ratio``, ``stagnation_steps`` -- the arm is stuck in a local minimum when,
       over this many consecutive steps inside the field and away from the goal, it has come
       closer to the goal at less than this fraction of the speed the attraction asked for.
+    * ``stall_time`` -- s (1.5; inf turns it off): with a joint goal (QP backends), the
+      attraction has stalled when over this long, with no distance row, repulsion or yield term
+      acting and the task not stopped, the end effector has come closer to the goal at less than
+      ``stagnation_ratio`` of what the attraction asked, in position and in orientation
+      (:mod:`vpf_qp.stall`). A 6-joint arm with a joint at its limit or a singular wrist settles
+      there a few centimetres from the goal pose. The planner then tracks the joint goal in
+      joint space instead (mode ``"joint_goal"``) until it arrives. 1.5 s: the slowest normal
+      progress, the attraction's final convergence, covers more than 20 % of what it asks in
+      well under that.
+    * ``joint_goal_gain`` (1/s, 2.0), ``joint_goal_speed`` (rad/s, 0.5), ``w_joint_goal`` (1.0)
+      -- the joint-space reference of that recovery, ``joint_goal_gain`` times the joint error,
+      scaled as a whole so that no joint is asked more than ``joint_goal_speed``, and the weight
+      of its cost term, which replaces the end-effector twist's. SSM scales it as it scales the
+      twist. At 2/s the last 0.5 rad take about 2 s.
     * ``detour_profile`` -- ``"ruckig"`` (jerk-limited, default) or ``"quintic"`` (the paper's).
     * ``detour_a_max``, ``detour_j_max`` -- Cartesian acceleration (m/s^2) and jerk (m/s^3)
       limits of the detour.
@@ -235,6 +249,10 @@ class PlannerConfig:
     oscillation_hysteresis: float = 0.02
     stagnation_ratio: float = 0.2
     stagnation_steps: int = 25
+    stall_time: float = 1.5
+    joint_goal_gain: float = 2.0
+    joint_goal_speed: float = 0.5
+    w_joint_goal: float = 1.0
     detour_profile: DetourProfile = "ruckig"
     detour_a_max: float = 0.2
     detour_j_max: float = 1.0
@@ -248,6 +266,7 @@ class PlannerConfig:
         positive = (
             "d_max d_1 alpha beta d_f d_s r_s d_acc_min theta_max theta_1 alpha_rot v_rep_max pinv_cutoff "
             "d_influence predictive_reach yield_horizon escape_period damper_gain position_limit_gain slack_weight stagnation_ratio "
+            "joint_goal_gain joint_goal_speed w_joint_goal "
             "oscillation_hysteresis detour_a_max detour_j_max target_move_threshold detour_tracking_gain goal_tolerance goal_rot_tolerance"
         ).split()
         for name in positive:
@@ -263,6 +282,8 @@ class PlannerConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ConfigError(f"PlannerConfig.{name}: expected an integer >= 1, got {value!r}")
+        if not _is_number(self.stall_time) or not self.stall_time > 0:
+            raise ConfigError(f"PlannerConfig.stall_time: expected a number > 0 (s, inf turns it off), got {self.stall_time!r}")
         if self.time_budget is not None and (
             not _is_number(self.time_budget) or not math.isfinite(self.time_budget) or self.time_budget <= 0
         ):

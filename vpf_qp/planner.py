@@ -40,6 +40,7 @@ from .oscillation import OscillationMonitor
 from .pairs import Pairs
 from .pairs import gather as gather_pairs
 from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
+from .stall import StallMonitor, joint_goal_reference
 from .tracking import SkeletonTracker
 from .validation import as_finite_array, as_time
 from .virtual_target import VirtualTarget, moved_enough, obstacle_centre_for, virtual_target
@@ -89,7 +90,9 @@ class StepInfo:
       held and then braked, would come within ``d_safe`` of a moving obstacle over
       ``escape_horizon`` at its present velocity: the command tracks the escape look-ahead's
       plan instead, under the same rows and bounds, :mod:`vpf_qp.escape`; only with
-      ``escape_horizon`` > 0, off by default).
+      ``escape_horizon`` > 0, off by default), ``"joint_goal"`` (QP backends, a joint goal: the
+      Cartesian attraction stalled with nothing in the way, at a joint limit or a singular
+      wrist, and the joint goal is tracked in joint space until arrival, :mod:`vpf_qp.stall`).
     * ``min_distance``: smallest link-to-obstacle surface distance (m), inf without obstacles.
     * ``repulsion_active``: a repulsive velocity acted this step; ``repulsion_links`` the link
       capsules used as control points and ``repulsion_speeds`` their speeds (m/s).
@@ -183,6 +186,7 @@ class _State:
     theta_zone: float | None = None
     ee_velocity_prev: np.ndarray | None = None
     detour: _Detour | None = None
+    joint_goal: bool = False  # the attraction stalled: the joint goal is tracked in joint space
 
 
 @dataclass(frozen=True)
@@ -198,6 +202,11 @@ class _Resolved:
     bounds: Bounds | None = None
     rows: Inequalities | None = None
     braking: Callable[[], np.ndarray] | None = None
+
+    @property
+    def acted(self) -> bool:
+        """Whether an obstacle shaped the answer: distance rows, repulsion or a yield term."""
+        return bool(self.num_rows or self.repulsion.capsule.size or (self.yielding is not None and self.yielding.size))
 
     def evading(self, approach: np.ndarray, min_closing: float) -> bool:
         """Whether a limit-keeping QP answer had an obstacle to keep away from: distance rows
@@ -268,6 +277,10 @@ class Planner:
         self._reach = _reach_bound(robot)
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
         self._monitor = OscillationMonitor(self.config)
+        self._stall = None  # the paper's resolvers keep the Cartesian attraction throughout
+        if math.isfinite(self.config.stall_time) and self.backend.kind != "pseudo_inverse":
+            c = self.config
+            self._stall = StallMonitor(c.stall_time, c.stagnation_ratio, c.goal_tolerance, c.goal_rot_tolerance)
         self._distances = None  # capsule_distances workspace
         self._pair_workspace = None  # gather_pairs workspace
         self._tracked = np.zeros(0, dtype=bool)  # per obstacle row of the step: the tracker's arm
@@ -295,6 +308,8 @@ class Planner:
         """Forget the previous command and the start of the current motion."""
         self._state = _State(dq_prev=np.zeros(self.robot.nv))
         self._monitor.reset()
+        if self._stall is not None:
+            self._stall.reset()
         self._last_problem = None
         if self._escape is not None:
             self._escape.reset()
@@ -362,7 +377,7 @@ class Planner:
             state.theta_zone = fields.orientation_zone(goal_angle, config)
         ee_velocity = J_ee[:3] @ state.dq_prev
 
-        mode = "attract"
+        mode = "joint_goal" if state.joint_goal else "attract"
         if self.oscillation == "virtual_target" and state.detour is not None:
             mode = self._follow_detour(p_ee, ee_velocity, goal, obstacles, obstacle_set, dt)
         if mode == "attract":  # pushed back beyond the start: start again from there, not crawl
@@ -372,15 +387,21 @@ class Planner:
         v_att, omega_att = self._attraction(pose, goal, mode)
         if mode == "detour":
             v_att = self._detour_velocity(p_ee)
+        joint_reference = None
+        if mode == "joint_goal":
+            joint_reference = joint_goal_reference(robot.difference(q, goal.q), config.joint_goal_gain, config.joint_goal_speed)
         separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set, dt)
         task_scale = 0.0 if stale else ssm_scale
         if task_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
             v_att = v_att * task_scale
             omega_att = None if omega_att is None else omega_att * task_scale
+            joint_reference = None if joint_reference is None else joint_reference * task_scale
             if ssm_scale == 0.0:
                 mode = "ssm_stop"
 
-        result = self._resolve(q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace)
+        result = self._resolve(
+            q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace, joint_reference
+        )
         escape = None
         if self._escape is not None and not stale and obstacle_set.moving and pairs.distance.size:
             escape = self._escape_plan(q, result.dq, dt, obstacle_set, pairs)
@@ -415,6 +436,9 @@ class Planner:
         state.dq_prev = dq.copy()
         state.ee_velocity_prev = ee_velocity
         arrived = goal_distance <= config.goal_tolerance and goal_angle <= config.goal_rot_tolerance
+        if self._stall is not None and goal.q is not None and not state.joint_goal:
+            self._watch_stall(mode == "attract" and task_scale > 0.0 and not arrived and not result.acted,
+                              goal_distance, goal_angle, v_att, omega_att, dt)
         if resolution.fallback == "brake":
             mode = "brake"
         elif arrived and mode not in ("protective_stop", "ssm_stop", "escape"):
@@ -455,6 +479,20 @@ class Planner:
         if info.faults:
             self.fault_counts.update(info.faults)
         return Step(dq, info)
+
+    def _watch_stall(self, free: bool, goal_distance, goal_angle, v_att, omega_att, dt) -> None:
+        """Follow the attraction's progress over the steps it acted ``free`` of any obstacle
+        term and of a slowed-to-a-stop task; once it has stalled, the joint goal takes over
+        from the next step (:mod:`vpf_qp.stall`)."""
+        stall = self._stall
+        if not free:
+            stall.reset()
+            return
+        angular_speed = 0.0 if omega_att is None else float(np.linalg.norm(omega_att))
+        stall.observe(goal_distance, goal_angle, float(np.linalg.norm(v_att)), angular_speed, dt)
+        if stall.stalled():
+            self._state.joint_goal = True
+            stall.reset()
 
     def _faults(self, q, resolution, relaxed_joints, stale) -> tuple[str, ...]:
         """What went wrong this step, by name (see :attr:`StepInfo.faults`)."""
@@ -506,13 +544,15 @@ class Planner:
         return pairs
 
     def _resolve(
-        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace
+        self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace,
+        joint_reference: np.ndarray | None = None,
     ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
         ``pair_distance`` is the pairs' distance now, or as the look-ahead predicts it; the
         Jacobians, normals and obstacle velocities are the step's own. The QP is composed in
-        ``workspace``.
+        ``workspace``. ``joint_reference`` (nv,) rad/s, QP backends: the joint goal's reference
+        replaces the end-effector twist as the task (mode ``"joint_goal"``).
         """
         config = self.config
         repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
@@ -529,7 +569,7 @@ class Planner:
         bounds, relaxed = self._joint_bounds(q, dq_prev, dt)
         braking = functools.partial(qp.brake, dq_prev, self.ddq_max, dt, bounds)
         rows = self.distance_limit.rows(pair_distance, pairs.rate, pairs.approach, dt=dt, dq_prev=dq_prev)
-        terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal)
+        terms = self._cost_terms(q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal, joint_reference)
         yielding = None
         if config.w_yield > 0.0 and pair_distance.size:
             closing = pairs.approach
@@ -583,10 +623,14 @@ class Planner:
             self.position_limit.bounds(q, dt),
         )
 
-    def _cost_terms(self, q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal) -> list:
+    def _cost_terms(self, q, dq_prev, J_ee, v_att, omega_att, repulsion, rep_jacobians, goal, joint_reference) -> list:
         config = self.config
+        if joint_reference is None:
+            task = tasks.end_effector_twist(J_ee, v_att, omega_att, config.w_position, config.w_orientation)
+        else:
+            task = tasks.joint_velocity(joint_reference, config.w_joint_goal)
         terms = [
-            tasks.end_effector_twist(J_ee, v_att, omega_att, config.w_position, config.w_orientation),
+            task,
             tasks.damping(self.robot.nv, config.w_damping),
             tasks.smoothness(dq_prev, config.w_smoothness),
         ]
@@ -594,7 +638,7 @@ class Planner:
             directions = repulsion.velocity / repulsion.speed[:, None]
             normal_jacobian = np.einsum("ai,ain->an", directions, rep_jacobians)
             terms.append(tasks.repulsion(normal_jacobian, repulsion.speed, config.w_repulsion))
-        if self.robot.nv > 6:
+        if self.robot.nv > 6 and joint_reference is None:  # the joint goal's task covers the null space too
             posture = goal.q if goal.q is not None else self.robot.q_home
             terms.append(
                 tasks.null_space_posture(J_ee, self.robot.difference(q, posture), POSTURE_GAIN, config.w_posture)
@@ -739,7 +783,10 @@ class Planner:
         # A new goal starts a new slow-fast-slow motion: its start and zones are set by the next step.
         state.d0 = state.theta0 = state.d_zone = state.theta_zone = None
         state.detour = None
+        state.joint_goal = False
         self._monitor.reset()
+        if self._stall is not None:
+            self._stall.reset()
         state.goal_key = key.copy() if isinstance(key, np.ndarray) else pin.SE3(key)
         state.goal = parsed
         return parsed
