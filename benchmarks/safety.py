@@ -22,7 +22,9 @@ Everything is measured against the TRUE arm (:func:`vpf_qp.distance.capsule_dist
 ``HumanArm.DEFAULT_RADII``): the minimum link-to-arm distance, collisions (< 0), breaches of
 ``d_safe`` (< d_safe - ``BREACH_TOLERANCE``), SSM violations (the planner's own separation
 below its S_p while the task moves: ``ssm_scale > 0`` and a joint faster than 1e-3 rad/s;
-QP+SSM only), protective stops (after the first frame: every run starts stale), arrival (at the joint goal's pose and at rest, as in
+QP+SSM only), SSM closings (:attr:`Run.ssm_closing`: the arm itself closing on the true arm
+while the true separation is below the S_p of that closing speed, the check ISO/TS 15066 asks
+of the command actually sent), protective stops (after the first frame: every run starts stale), arrival (at the joint goal's pose and at rest, as in
 :mod:`vpf_qp.sim`), time to goal, and the arm's own approach while below d_safe
 (:attr:`Run.arm_approach`: whether a breach is the arm's doing or a person coming to an arm that
 stood or drew back). A run lasts until the person's motion has ended and the
@@ -123,7 +125,7 @@ from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
 from vpf_qp.sim import SPEED_TOLERANCE, simulate
-from vpf_qp.ssm import SsmConfig
+from vpf_qp.ssm import SsmConfig, for_period, protective_distance
 from vpf_qp.suites import random_human_arm
 from vpf_qp.tracking import SkeletonStream, SkeletonTracker
 
@@ -658,6 +660,14 @@ class Run:
     #: start, which a person who pushed the arm back leaves short); otherwise ``time_to_goal``.
     #: nan: it did not arrive. None: not asked (``--late-arrivals``) or a file from before it.
     late_arrival: float | None = None
+    #: Ticks at which the arm itself closed on the person's true arm (the closing rate of the
+    #: true distance under the tick's command, the person held, above ``ARM_STILL``) while the
+    #: true separation was below the protective separation distance S_p of that closing speed
+    #: (ISO/TS 15066 5.5.4.2.3 with the suite's ``SSM`` at ``DT``, the stop of
+    #: :func:`vpf_qp.ssm.controlled_stop`). The planner's own check (``ssm_violations``) uses the
+    #: tracked arm and the previous command's speed; this one the command sent and the truth.
+    #: Counted for every method. None: a runs file from before the measure.
+    ssm_closing: int | None = None
 
 
 @dataclass
@@ -754,7 +764,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
     i_frame, work = 0, None
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
-    k, ends0, moved_at_onset, arm_approach = 0, None, 0.0, -math.inf
+    k, ends0, moved_at_onset, arm_approach, ssm_closing = 0, None, 0.0, -math.inf, 0
+    ssm = for_period(SSM, dt)
     react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames),
              "detected": detected_at(case, frames)} if judge != "none" else {}
     states, q_left = {}, None
@@ -797,10 +808,15 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             record.mode.append(info.mode)
             record.age.append(min(float(info.tracker_age), 1.0))
             record.state.append((q.copy(), dq_prev.copy()))
-        if d < config.d_safe and finite:  # the arm's own share of the closing: move it, hold the person
+        if finite:  # the arm's own share of the closing: move it, hold the person
             robot.update(robot.integrate(q, dq, dt), check=False)
             ahead = capsule_distances(*robot.capsule_segments(), person, check=False)
-            arm_approach = max(arm_approach, (d - float(ahead.distance.min())) / dt)
+            closing = (d - float(ahead.distance.min())) / dt
+            if d < config.d_safe:
+                arm_approach = max(arm_approach, closing)
+            if closing > ARM_STILL:  # its stop decelerates the point uniformly (point_braking)
+                stop_time = float(np.max(np.abs(dq) / planner.ddq_max))
+                ssm_closing += d < protective_distance(None, closing, ssm, closing / stop_time)
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:
@@ -836,6 +852,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
         moved_at_onset=moved_at_onset, modes=modes, causal_survivable=verdicts.get("causal_survivable", True),
         causal_escape=bool(escape), detected_escape=bool(detected_escape), goal_distance=goal_distance,
         arm_approach=arm_approach if math.isfinite(arm_approach) else None, late_arrival=late_arrival,
+        ssm_closing=ssm_closing,
     )
 
 
@@ -892,6 +909,7 @@ def summarise(runs: list[Run]) -> dict:
                                  if all(r.arm_approach is not None for r in runs if r.breach) else None),
         "below_d_safe": sum(r.min_distance < PlannerConfig().d_safe for r in runs),
         "ssm_violations": sum(r.ssm_violations > 0 for r in runs),
+        "ssm_closing": (sum(r.ssm_closing > 0 for r in runs) if all(r.ssm_closing is not None for r in runs) else None),
         "protective_stops": sum(r.protective_stops > 0 for r in runs),
         "arrivals": sum(r.arrived for r in runs),
         "arrival_rate": (sum(r.arrived for r in runs) / n) if n else math.nan,
@@ -908,7 +926,8 @@ def summarise(runs: list[Run]) -> dict:
 COLUMNS = [
     ("scenarios", "scenarios"), ("collisions", "collisions"), ("breaches", f"breaches (< d_safe - {BREACH_TOLERANCE})"),
     ("breach_rate_low", "breach rate, 95 % CI"), ("breaches_arm_closing", "of them, arm closing"),
-    ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("protective_stops", "prot. stops"),
+    ("below_d_safe", "< d_safe"), ("ssm_violations", "SSM viol."), ("ssm_closing", "SSM, arm closing"),
+    ("protective_stops", "prot. stops"),
     ("arrivals", "arrivals"), ("arrival_rate", "rate"), ("late_arrivals", "arrivals, later allowance"),
     ("time_to_goal_median", "t goal med. (s)"), ("min_distance", "min dist (m)"),
 ]

@@ -248,6 +248,18 @@ def test_breaches_split_by_whether_the_arm_was_closing(runs):
     assert [c.strip() for c in lines[4].split("|")][column] == "-"
 
 
+def test_ssm_closing_counts_runs_and_reads_dash_for_older_files(runs):
+    assert all(r.ssm_closing is not None and r.ssm_closing >= 0 for r in runs)
+    base = dataclasses.replace(runs[0], survivable=True, causal_survivable=True, causal_escape=True, detected_escape=True)
+    counted = [dataclasses.replace(base, seed=100 + i, ssm_closing=n) for i, n in enumerate((0, 3, 0, 12))]
+    assert safety.summarise(counted)["ssm_closing"] == 2  # runs, not ticks
+    old = counted + [dataclasses.replace(base, seed=200, ssm_closing=None)]
+    assert safety.summarise(old)["ssm_closing"] is None
+    lines = safety.tables(old, [base.robot], (base.method,))[0].splitlines()
+    column = [c.strip() for c in lines[2].split("|")].index("SSM, arm closing")
+    assert [c.strip() for c in lines[4].split("|")][column] == "-"
+
+
 def test_arrivals_with_the_later_allowance_count_only_runs_that_were_given_it(runs):
     """late_arrival is the time to goal once a run that did not arrive is given the reach from
     where the person left it (nan: not then either); a set with a run not given it has no count."""

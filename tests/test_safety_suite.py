@@ -281,6 +281,22 @@ def test_the_arm_approach_is_the_arms_own_share_of_the_closing():
     assert 0.0 < abs(moving.arm_approach) <= 1.0 * np.abs(driven).sum()
 
 
+def test_ssm_closing_counts_the_arm_closing_inside_the_protective_distance_of_its_speed():
+    """mico2 3, a slow reach to 0.11 m of the arm: the paper's pseudo-inverse, which knows no
+    SSM, keeps driving at the person inside S_p; QP + SSM does not, and an arm held at rest
+    (the person closing on it, mico2 257) never counts."""
+    robot = load_robot("mico2")
+    case = safety.draw_case(robot, 3, short=True)
+    runs = {m: safety.run_case(robot, safety.make_planner(robot, m), case, m, judge="none") for m in ("pinv", "qp_ssm")}
+    assert runs["pinv"].ssm_closing > 10 and runs["qp_ssm"].ssm_closing == 0
+    lunge = safety.draw_case(robot, 257, short=True)
+    planner = safety.make_planner(robot, "qp_ssm")
+    step = planner.step
+    planner.step = lambda *args, **kwargs: dataclasses.replace(step(*args, **kwargs), dq=np.zeros(robot.nv))
+    still = safety.run_case(robot, planner, lunge, "qp_ssm", judge="none")
+    assert still.min_distance < 0.0 and still.ssm_closing == 0
+
+
 def test_a_run_given_the_later_allowance_arrives_and_keeps_its_measures():
     """mico2 264, a fast reach that pushed the arm back, ended 6 mm from its goal when its
     allowance (built on the reach from its start) ran out. Continued for the reach from where
@@ -297,6 +313,13 @@ def test_a_run_given_the_later_allowance_arrives_and_keeps_its_measures():
 
 def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
     assert all(r.ssm_violations == 0 for r in runs), [(r.robot, r.seed) for r in runs if r.ssm_violations]
+
+
+@pytest.mark.xfail(strict=True, reason="known gap (docs/safety_results.md): the planner's SSM check uses the tracked arm "
+                   "and the previous command's speed; the command it sends closes on the true arm inside the S_p of its "
+                   "own closing speed in about a fifth of the runs, 1-90 ticks each")
+def test_no_command_closes_on_the_person_inside_the_protective_distance_of_its_speed(runs):
+    assert all(r.ssm_closing == 0 for r in runs), [(r.robot, r.seed) for r in runs if r.ssm_closing]
 
 
 def test_a_dropped_stream_stops_the_arm_and_it_resumes(tmp_path):
