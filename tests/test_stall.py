@@ -61,6 +61,13 @@ def test_either_part_progressing_is_no_stall_but_a_part_within_tolerance_needs_n
     assert monitor.stalled()
 
 
+def test_an_attraction_that_asked_almost_nothing_is_not_judged():
+    """SSM slowing the task to a crawl holds the arm still, and that is no kinematic stall."""
+    monitor = _monitor()
+    _feed(monitor, 300, 0.2, 0.5, speed=1e-3, angular_speed=1e-3)  # 0.3 mm and 0.3 mrad asked a second
+    assert not monitor.stalled()
+
+
 def test_the_window_slides():
     """Stuck for a while, then progressing: the old standstill drops out of the window."""
     monitor = _monitor(stall_time=1.0)

@@ -10,7 +10,8 @@ their joint goal (docs/safety_results.md).
 :class:`StallMonitor` confirms such a stall when, over ``stall_time`` s of attraction with no
 obstacle acted on, the end effector has come closer to the goal at less than
 ``stagnation_ratio`` of what the attraction asked for, in position and in orientation alike
-(a part already within its goal tolerance needs no progress; the same test as the field's stagnation, :mod:`vpf_qp.oscillation`, but outside the field).
+(a part already within its goal tolerance needs no progress, and a part the attraction asked
+less than half that tolerance of, the task slowed to a crawl by SSM, is not judged; the same test as the field's stagnation, :mod:`vpf_qp.oscillation`, but outside the field).
 When the goal was given as a joint configuration, that configuration is a way out: the planner
 then tracks it in joint space (:func:`joint_goal_reference`, mode ``"joint_goal"``) until the
 arm arrives, under the same limits, distance rows and fields.
@@ -66,16 +67,31 @@ class StallMonitor:
     def stalled(self) -> bool:
         """Whether the observed window spans ``stall_time`` and the end effector came closer to
         the goal by at most ``ratio`` of what the attraction asked, in position and in
-        orientation, unless within that one's tolerance."""
+        orientation: each part either within its tolerance or stalled, and one of them stalled."""
         samples = self._samples
         if not samples or samples[-1][0] - samples[0][0] < self.stall_time:
             return False
         (_, d0, a0, _, _), (_, d1, a1, last_d, last_a) = samples[0], samples[-1]
         # The last step's ask has not been executed yet when its state is recorded.
         asked_distance, asked_angle = self._asked_distance - last_d, self._asked_angle - last_a
-        position = d1 <= self.tolerance or d0 - d1 <= self.ratio * asked_distance
-        orientation = a1 <= self.rot_tolerance or a0 - a1 <= self.ratio * asked_angle
-        return position and orientation
+        position = _stalled(d0, d1, asked_distance, self.ratio, self.tolerance)
+        orientation = _stalled(a0, a1, asked_angle, self.ratio, self.rot_tolerance)
+        return position is not False and orientation is not False and (position or orientation)
+
+
+#: A part of the pose asked less than this share of its goal tolerance over the window is not
+#: judged: that is the task slowed nearly to a stop (SSM), not a stall. Half: the attraction's
+#: own floor speed (``start_speed_floor``) still asks 3.9 mm in 1.5 s, above it.
+MIN_ASKED_SHARE = 0.5
+
+
+def _stalled(before: float, after: float, asked: float, ratio: float, tolerance: float) -> bool | None:
+    """One part of the pose: None when it is done (within ``tolerance``), False when it
+    progressed or was asked too little to tell, True when it was asked for progress and made at
+    most ``ratio`` of it."""
+    if after <= tolerance:
+        return None
+    return asked > MIN_ASKED_SHARE * tolerance and before - after <= ratio * asked
 
 
 def joint_goal_reference(error: np.ndarray, gain: float, speed: float) -> np.ndarray:
