@@ -1287,7 +1287,9 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
         command, "",
         f"Counts are scenarios. Breach: true distance below d_safe - {BREACH_TOLERANCE} m; `< d_safe` without the "
         "tolerance. SSM viol.: scenarios with a step where the planner's separation was below its S_p while the task "
-        "moved. Arrivals, later allowance (--late-arrivals): a run that did not arrive given as long as the reach takes "
+        "moved (its own check: tracked arm, previous command). SSM, arm closing: scenarios with a tick at which the "
+        f"command sent closed on the true arm faster than {ARM_STILL} m/s while the true separation was below the S_p "
+        "of that closing speed (every method). Arrivals, later allowance (--late-arrivals): a run that did not arrive given as long as the reach takes "
         "without a person from where the person left the arm, plus 4 s. "
         f"Arm closing: breaches in which the arm itself closed on the person faster than {ARM_STILL} m/s while "
         "below d_safe (the distance's rate under the tick's command, the person held still); the others are a person "
