@@ -122,6 +122,7 @@ from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
 from vpf_qp.escape import ChainMotion, Sequences
 from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
+from vpf_qp.qp import stop_time
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
 from vpf_qp.sim import SPEED_TOLERANCE, simulate
@@ -815,8 +816,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             if d < config.d_safe:
                 arm_approach = max(arm_approach, closing)
             if closing > ARM_STILL:  # its stop decelerates the point uniformly (point_braking)
-                stop_time = float(np.max(np.abs(dq) / planner.ddq_max))
-                ssm_closing += d < protective_distance(None, closing, ssm, closing / stop_time)
+                ssm_closing += d < protective_distance(None, closing, ssm, closing / stop_time(dq, planner.ddq_max))
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:

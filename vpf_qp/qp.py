@@ -119,11 +119,18 @@ def with_distance_slack(problem: qpsolvers.Problem, slack_weight: float) -> qpso
     return qpsolvers.Problem(P, c, G, problem.h, lb=lb, ub=ub)
 
 
+def stop_time(dq: np.ndarray, ddq_max: np.ndarray) -> float:
+    """``T = max_i |dq_i| / ddq_max_i`` (s): how long the controlled stop of :func:`brake` takes
+    from ``dq`` (nv,) rad/s under the acceleration limits ``ddq_max`` (nv,) rad/s^2, the most
+    loaded joint decelerating at its limit; 0 at rest."""
+    return float((np.abs(dq) / ddq_max).max(initial=0.0))
+
+
 def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float, bounds: Bounds | None = None) -> np.ndarray:
     """One step (``dt`` s) of a controlled stop along the current path (rad/s).
 
     Every joint velocity is scaled down together by ``max(0, 1 - dt / T)``, with
-    ``T = max_i |dq_i| / ddq_max_i`` the time the most loaded joint needs to stop: no joint
+    ``T`` = :func:`stop_time`, the time the most loaded joint needs to stop: no joint
     exceeds its acceleration limit and the joint-space direction is kept, so the arm stops on
     the path it was following, within the stopping distance that
     :func:`vpf_qp.ssm.point_braking` bounds (IEC 60204-1 stop category 2: power kept).
@@ -134,7 +141,7 @@ def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float, bounds: Bounds | 
     brakes harder, as hard as its acceleration limit allows; the command then leaves the path
     on that joint only, and stays within the acceleration limits (the bounds lie inside them).
     """
-    duration = float((np.abs(dq_prev) / ddq_max).max(initial=0.0))
+    duration = stop_time(dq_prev, ddq_max)
     stop = np.zeros_like(dq_prev) if duration <= dt else dq_prev * (1.0 - dt / duration)
     if bounds is not None:
         np.clip(stop, bounds.lower, bounds.upper, out=stop)

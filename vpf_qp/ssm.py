@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ConfigError, InputError
-from .qp import brake
+from .qp import brake, stop_time
 from .validation import as_finite_array, as_positive
 
 
@@ -244,8 +244,7 @@ def point_braking(J_point, dq, ddq_max, *, check: bool = True) -> tuple[float, f
     speed = math.sqrt(float(v @ v))
     if speed == 0.0:
         return 0.0, math.inf
-    duration = float(np.max(np.abs(dq) / ddq_max))
-    return speed, speed / duration
+    return speed, speed / stop_time(dq, ddq_max)
 
 
 def controlled_stop(dq_prev, ddq_max, dt: float) -> np.ndarray:
