@@ -11,7 +11,8 @@ their joint goal (docs/safety_results.md).
 obstacle acted on, the end effector has come closer to the goal at less than
 ``stagnation_ratio`` of what the attraction asked for, in position and in orientation alike
 (a part already within its goal tolerance needs no progress, and a part the attraction asked
-less than half that tolerance of, the task slowed to a crawl by SSM, is not judged; the same test as the field's stagnation, :mod:`vpf_qp.oscillation`, but outside the field).
+less than half that tolerance of, the task slowed to a crawl by SSM, is not judged; the same
+test as the field's stagnation, :mod:`vpf_qp.oscillation`, but outside the field).
 When the goal was given as a joint configuration, that configuration is a way out: the planner
 then tracks it in joint space (:func:`joint_goal_reference`, mode ``"joint_goal"``) until the
 arm arrives, under the same limits, distance rows and fields.
@@ -37,8 +38,8 @@ class StallMonitor:
         self.ratio = ratio
         self.tolerance = tolerance
         self.rot_tolerance = rot_tolerance
-        # (elapsed s, goal distance m, goal angle rad) of each observed step, and the distance
-        # and angle the attraction asked to cover over the window (m, rad).
+        # (elapsed s, goal distance m, goal angle rad, asked distance m, asked angle rad) of each
+        # observed step, and the asked distance and angle summed over the window (m, rad).
         self._samples: deque[tuple[float, float, float, float, float]] = deque()
         self._asked_distance = 0.0
         self._asked_angle = 0.0
@@ -76,7 +77,8 @@ class StallMonitor:
         asked_distance, asked_angle = self._asked_distance - last_d, self._asked_angle - last_a
         position = _stalled(d0, d1, asked_distance, self.ratio, self.tolerance)
         orientation = _stalled(a0, a1, asked_angle, self.ratio, self.rot_tolerance)
-        return position is not False and orientation is not False and (position or orientation)
+        parts = (position, orientation)
+        return True in parts and False not in parts
 
 
 #: A part of the pose asked less than this share of its goal tolerance over the window is not
