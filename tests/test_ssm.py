@@ -12,6 +12,7 @@ import pytest
 from vpf_qp.errors import ConfigError, InputError
 from vpf_qp.ssm import (
     SsmConfig,
+    approach_limit,
     controlled_stop,
     human_speed,
     point_braking,
@@ -150,6 +151,27 @@ def test_bad_arguments_are_rejected(call, named):
 
 
 # --- the stopping bound and the controlled stop -------------------------------------------------
+
+
+@pytest.mark.parametrize("config", [CONFIG, FIXED_TS, SsmConfig()], ids=["derived T_s", "fixed T_s", "defaults"])
+def test_approach_limit_is_the_speed_whose_protective_distance_is_the_separation(config):
+    """Under the controlled stop of a command that lasts ``stop``, a point approaching at v
+    decelerates at v / stop (point_braking): approach_limit is the v with S_p(v) = separation."""
+    rng = np.random.default_rng(3)
+    separation = rng.uniform(-0.1, 2.0, 1500)
+    stop = rng.uniform(0.0, 1.5, 1500)
+    limit = np.array([approach_limit(separation[i : i + 1], stop[i], config)[0] for i in range(separation.size)])
+    one_stop = approach_limit(separation, 0.4, config)  # vectorised over the pairs of one command
+    assert np.array_equal(one_stop, [approach_limit(separation[i : i + 1], 0.4, config)[0] for i in range(separation.size)])
+    moving = limit > 0
+    assert 300 < moving.sum() < separation.size
+    for d, t, v in zip(separation[moving], stop[moving], limit[moving]):
+        assert protective_distance(None, v, config, v / t if t > 0 else math.inf) == pytest.approx(d, abs=1e-12)
+        assert protective_distance(None, v * 1.001, config, v / t if t > 0 else math.inf) > d
+    # Where the limit is 0, even the slowest approach under that stop needs more than there is.
+    for d, t in zip(separation[~moving], stop[~moving]):
+        v = 1e-9
+        assert protective_distance(None, v, config, v / t if t > 0 else math.inf) >= d - 1e-9
 
 
 def test_point_braking_of_a_single_joint_is_its_lever_times_its_limit():

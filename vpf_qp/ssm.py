@@ -218,6 +218,25 @@ def speed_scale(
     return s, (A * s + B) * s + C0
 
 
+def approach_limit(separation: np.ndarray, stop: float, config: SsmConfig) -> np.ndarray:
+    """The fastest approach (m/s, >= 0) of each robot point towards the person that keeps its
+    ``separation`` (m,) at least S_p, for a command whose controlled stop lasts ``stop`` s
+    (:func:`~vpf_qp.qp.stop_time`).
+
+    Under that stop a point approaching at ``v`` decelerates at ``v / stop``
+    (:func:`point_braking`), so S_s = ``v stop / 2``, T_s = ``stop`` (or the configured ``T_s``)
+    and S_p is linear in ``v``: ``v_h (T_r + T_s) + v (T_r + stop / 2) + C + Z_d + Z_r``, with
+    ``v_h`` by ISO 13855's switch at each separation (:func:`human_speed`). 0 where even a point
+    at rest is inside S_p: there the point may only hold or withdraw. Vectorised for the per-step
+    check of every robot-person pair; ``config`` as it applies to the loop's period
+    (:func:`for_period`).
+    """
+    v_h = np.where(separation < config.near_distance, config.v_h_near, config.v_h_far)
+    t_s = stop if config.T_s is None else config.T_s
+    at_rest = v_h * (config.T_r + t_s) + (config.C + config.Z_d + config.Z_r)
+    return np.maximum(separation - at_rest, 0.0) / (config.T_r + 0.5 * stop)
+
+
 def point_braking(J_point, dq, ddq_max, *, check: bool = True) -> tuple[float, float]:
     """Speed (m/s) and stopping deceleration (m/s^2) of a robot point under :func:`controlled_stop`.
 
