@@ -21,6 +21,9 @@ DetourProfile = Literal["ruckig", "quintic"]
 #: The escape look-ahead's horizon (s) screened on the safety suite: what
 #: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)`` turns it on with (off by default).
 ESCAPE_HORIZON = 1.2
+#: The SSM hold's screened weight: ``PlannerConfig(w_ssm_hold=SSM_HOLD_WEIGHT)`` makes QP
+#: backends with SSM hold the arm's points from closing on a person inside S_p (off by default).
+SSM_HOLD_WEIGHT = 1000.0
 
 
 def _is_number(value) -> bool:
@@ -128,6 +131,18 @@ class PlannerConfig:
       that filter's jitter gave: on 400 safety-suite
       scenarios, with the default quiet tracker, breaches went from 10 to 4 with the arrivals
       unchanged (docs/safety.md, "Two models"). 0: the tracked speed as is.
+    * ``w_ssm_hold`` -- with SSM on, QP backends: the weight of the SSM hold (0, the default,
+      turns it off; ``SSM_HOLD_WEIGHT``, 1000, is the screened value). The task scale slows the
+      task only; the yield term, the repulsion and the rows' retreat still move the arm inside
+      the protective separation distance, and a retreat of one point can bring another closer to
+      the person. With the hold, every robot-person pair whose approach under the answer exceeds
+      the fastest whose S_p its distance allows (:func:`~vpf_qp.ssm.approach_limit`; 0 inside a
+      stopped robot's S_p) is pulled down to it by a cost ``w_ssm_hold (n^T J_p dq + v)^2`` and
+      the QP solved again (``StepInfo.ssm_held_links``). The arm then stands rather than evades,
+      as ISO/TS 15066's SSM has it. Off by default because standing costs the distance the
+      evasion keeps: on 500 full-length safety-suite scenarios, QP + SSM closed on the true arm
+      inside S_p in 4,007 ticks instead of 26,198, but breached ``d_safe`` in 12 runs with an
+      escape instead of 6 and arrived in 192 instead of 201 (docs/safety_results.md).
     * ``stale_approach_speed`` -- m/s: while the tracker is stale (a protective stop) the task
       is halted and the arm brakes to rest, unless the person's last tracked arm sets distance
       rows or repulsion, or has a yield term closing faster than this (its raw tracked closing
@@ -232,6 +247,7 @@ class PlannerConfig:
     w_orientation: float = 0.05
     w_repulsion: float = 1.0
     w_yield: float = 1.0
+    w_ssm_hold: float = 0.0
     yield_horizon: float = 5.0
     yield_uncertainty: float = 0.3
     stale_approach_speed: float = 0.1
@@ -273,7 +289,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty stale_approach_speed escape_horizon d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed escape_horizon d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

@@ -39,7 +39,7 @@ from .limits import (
 from .oscillation import OscillationMonitor
 from .pairs import Pairs
 from .pairs import gather as gather_pairs
-from .ssm import SsmConfig, check_timeout, for_period, point_braking, speed_scale
+from .ssm import SsmConfig, approach_limit, check_timeout, for_period, point_braking, speed_scale
 from .stall import StallMonitor, joint_goal_reference
 from .tracking import SkeletonTracker
 from .validation import as_finite_array, as_time
@@ -58,6 +58,13 @@ MIN_DT = 1e-6
 _TANGENT_MARGIN = 1e-3
 #: Gain of the null-space posture task of redundant arms (1/s).
 POSTURE_GAIN = 1.0
+#: How many times a step's QP is solved again to hold more robot-person pairs (see
+#: :meth:`Planner._hold_separation`): each round holds the pairs the last answer drove inside
+#: S_p, which can move others.
+SSM_HOLD_ROUNDS = 2
+#: A point approaching the person slower than this (m/s) is held still for SSM's purposes: the
+#: solvers' tolerance and the tracked distances' noise are of this order.
+SSM_HOLD_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -118,7 +125,8 @@ class StepInfo:
       ``d_safe`` over the horizon (>= 0); None otherwise.
     * ``separation`` (m) to the nearest person, ``protective_distance`` S_p (m) and ``ssm_scale``
       (0..1, the factor on the task speed) of speed and separation monitoring (None, None, 1
-      without it).
+      without it). ``ssm_held_links``: with the SSM hold (``PlannerConfig.w_ssm_hold``), the link
+      capsules whose approach to a person this step's command was held to S_p's bound.
     """
 
     mode: str
@@ -149,6 +157,7 @@ class StepInfo:
     ssm_scale: float = 1.0
     escape_margin: float | None = None
     faults: tuple[str, ...] = ()
+    ssm_held_links: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -198,6 +207,7 @@ class _Resolved:
     num_rows: int
     problem: qpsolvers.Problem | None = None  # the hard QP (None for pseudo-inverse backends)
     yielding: np.ndarray | None = None  # indices of the pairs with a yield term
+    held: np.ndarray | None = None  # indices of the robot-person pairs SSM held (_hold_separation)
     # The QP's constraints and its brake, for a second solve under them (QP backends).
     bounds: Bounds | None = None
     rows: Inequalities | None = None
@@ -390,7 +400,8 @@ class Planner:
         joint_reference = None
         if mode == "joint_goal":
             joint_reference = joint_goal_reference(robot.difference(q, goal.q), config.joint_goal_gain, config.joint_goal_speed)
-        separation, protective, ssm_scale = self._separation_monitoring(distances, obstacles, obstacle_set, dt)
+        person = self._person_rows(obstacles, obstacle_set)
+        separation, protective, ssm_scale = self._separation_monitoring(distances, person, dt)
         task_scale = 0.0 if stale else ssm_scale
         if task_scale < 1.0:  # the task slows down (or stops); avoidance and dampers keep acting
             v_att = v_att * task_scale
@@ -400,7 +411,8 @@ class Planner:
                 mode = "ssm_stop"
 
         result = self._resolve(
-            q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace, joint_reference
+            q, state.dq_prev, dt, J_ee, v_att, omega_att, pairs, pairs.distance, goal, self._qp_workspace, joint_reference,
+            person,
         )
         escape = None
         if self._escape is not None and not stale and obstacle_set.moving and pairs.distance.size:
@@ -473,6 +485,7 @@ class Planner:
             ssm_scale=ssm_scale,
             escape_margin=None if escape is None else escape.margin,
             faults=faults,
+            ssm_held_links=() if result.held is None else tuple(np.unique(pairs.links[result.held]).tolist()),
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
             info = dataclasses.replace(info, faults=faults + ("overrun",))
@@ -508,21 +521,26 @@ class Planner:
             faults.append("tracker_stale")
         return tuple(faults)
 
-    def _separation_monitoring(self, distances, obstacles, obstacle_set, dt) -> tuple[float | None, float | None, float]:
+    def _person_rows(self, obstacles, obstacle_set) -> np.ndarray | None:
+        """Per obstacle row of the step, whether it belongs to a person (a :class:`HumanArm`);
+        None without an SSM configuration or without a person in view."""
+        if self.ssm is None or not len(obstacle_set):
+            return None
+        person = np.array([isinstance(obstacles[i], HumanArm) for i in obstacle_set.source])
+        return person if person.any() else None
+
+    def _separation_monitoring(self, distances, person, dt) -> tuple[float | None, float | None, float]:
         """ISO/TS 15066 speed and separation monitoring against the human arms among the obstacles.
 
         Returns the separation (m, robot to the nearest person), the protective separation
         distance S_p (m) and the scale (0..1) of the task speed that keeps the separation above
         it, for the arm's point nearest to a person moving as it does now (``dq_prev``), with the
         reaction time of a loop at ``dt`` (:func:`~vpf_qp.ssm.for_period`).
-        (None, None, 1.0) without an SSM configuration or without a person in view.
+        (None, None, 1.0) without a person (``person``, :meth:`_person_rows`).
         """
-        if self.ssm is None or not len(obstacle_set):
+        if person is None:
             return None, None, 1.0
-        human = np.array([isinstance(obstacles[i], HumanArm) for i in obstacle_set.source])
-        if not human.any():
-            return None, None, 1.0
-        d = np.where(human[None, :], distances.distance, np.inf)
+        d = np.where(person[None, :], distances.distance, np.inf)
         link, row = np.unravel_index(int(np.argmin(d)), d.shape)
         separation = float(d[link, row])
         jacobian = self.robot.point_jacobians(np.array([link]), distances.point_link[link, row][None])[0]
@@ -545,14 +563,16 @@ class Planner:
 
     def _resolve(
         self, q, dq_prev, dt, J_ee, v_att, omega_att, pairs: Pairs, pair_distance, goal, workspace: qp.Workspace,
-        joint_reference: np.ndarray | None = None,
+        joint_reference: np.ndarray | None = None, person: np.ndarray | None = None,
     ) -> _Resolved:
         """Fields' repulsion at ``pair_distance`` and the chosen resolver: one joint velocity.
 
         ``pair_distance`` is the pairs' distance now, or as the look-ahead predicts it; the
         Jacobians, normals and obstacle velocities are the step's own. The QP is composed in
         ``workspace``. ``joint_reference`` (nv,) rad/s, QP backends: the joint goal's reference
-        replaces the end-effector twist as the task (mode ``"joint_goal"``).
+        replaces the end-effector twist as the task (mode ``"joint_goal"``). ``person`` (QP
+        backends with SSM, the step's own QP): the obstacle rows of people, whose pairs the
+        answer must not close on inside S_p (:meth:`_hold_separation`).
         """
         config = self.config
         repulsion = fields.combine_repulsion(pairs.table(pair_distance), pairs.all_normals, pairs.all_points, config, self.field)
@@ -582,9 +602,51 @@ class Planner:
                 terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
         resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
+        held = None
+        if person is not None and config.w_ssm_hold > 0.0:
+            resolution, problem, held = self._hold_separation(
+                resolution, problem, terms, bounds, rows, workspace, braking, pairs, pair_distance, person, dt
+            )
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding,
-                         bounds, rows, braking)
+                         held, bounds, rows, braking)
+
+    def _hold_separation(
+        self, resolution: qp.Resolution, problem, terms: list, bounds: Bounds, rows: Inequalities, workspace: qp.Workspace,
+        braking, pairs: Pairs, pair_distance: np.ndarray, person: np.ndarray, dt: float,
+    ) -> tuple[qp.Resolution, qpsolvers.Problem, np.ndarray | None]:
+        """The SSM hold (``w_ssm_hold`` > 0): no arm point may close on a person inside the S_p
+        of its own approach.
+
+        The task scale (:meth:`_separation_monitoring`) is judged on the previous command at the
+        point nearest the person and slows the task only; the answer can still bring another
+        point closer, e.g. when the yield term swings one link away from a hand and the next
+        towards the elbow. Each robot-person pair whose approach ``-n^T J_p dq`` exceeds the
+        fastest admissible one (:func:`vpf_qp.ssm.approach_limit`, at the answer's own stop
+        time; 0 inside a stopped robot's S_p) gets a cost term pulling its approach down to that
+        speed, ``w_ssm_hold (n^T J_p dq + v_limit)^2``, and the QP is solved again, for up to
+        :data:`SSM_HOLD_ROUNDS` rounds. A cost rather than a row, so that the bounds and the
+        distance rows keep their priority and the QP never turns infeasible on it (hard rows
+        turned evasions into collisions, docs/safety_results.md). Returns the resolution, its
+        problem and the held pairs' indices (None when none was needed).
+        """
+        config, ssm = self.config, for_period(self.ssm, dt)
+        candidate = person[pairs.obstacles]
+        if not candidate.any():
+            return resolution, problem, None
+        held = np.zeros(candidate.size, dtype=bool)
+        terms = [*terms, None]
+        for _ in range(SSM_HOLD_ROUNDS):
+            dq = resolution.dq
+            limit = approach_limit(pair_distance, qp.stop_time(dq, self.ddq_max), ssm)
+            over = candidate & ~held & (-(pairs.rate @ dq) > limit + SSM_HOLD_TOLERANCE)
+            if not over.any():
+                break
+            held |= over
+            terms[-1] = tasks.repulsion(pairs.rate[held], -limit[held], config.w_ssm_hold)
+            problem = qp.compose(terms, bounds, rows, workspace)
+            resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
+        return resolution, problem, (held.nonzero()[0] if held.any() else None)
 
     def _retarget(self, result: _Resolved, command: np.ndarray) -> _Resolved:
         """``result``'s QP (QP backends) with the cost ``||dq - command||^2`` alone: the joint
@@ -592,7 +654,7 @@ class Planner:
         the same workspace (the first answer is superseded)."""
         problem = qp.compose([tasks.joint_velocity(command, 1.0)], result.bounds, result.rows, self._qp_workspace)
         resolution = qp.solve_checked(self.backend, problem, self.config.slack_weight, result.braking)
-        return dataclasses.replace(result, dq=resolution.dq, resolution=resolution, problem=problem, yielding=None)
+        return dataclasses.replace(result, dq=resolution.dq, resolution=resolution, problem=problem, yielding=None, held=None)
 
     def _escape_plan(self, q, dq, dt, obstacle_set, pairs: Pairs) -> EscapePlan | None:
         """The escape look-ahead's plan when the answer ``dq`` (rad/s), held and then braked,
