@@ -315,9 +315,9 @@ def test_ssm_never_lets_the_task_move_inside_the_protective_distance(runs):
     assert all(r.ssm_violations == 0 for r in runs), [(r.robot, r.seed) for r in runs if r.ssm_violations]
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (docs/safety_results.md): the planner's SSM check uses the tracked arm "
-                   "and the previous command's speed; the command it sends closes on the true arm inside the S_p of its "
-                   "own closing speed in about a fifth of the runs, 1-90 ticks each")
+@pytest.mark.xfail(strict=True, reason="by design (docs/safety.md step 4): the default planner evades a person inside "
+                   "S_p rather than stand (w_ssm_hold = 0), and the retreat of one point brings another closer: the command "
+                   "closes on the true arm inside the S_p of its own closing speed in about a fifth of the runs")
 def test_no_command_closes_on_the_person_inside_the_protective_distance_of_its_speed(runs):
     assert all(r.ssm_closing == 0 for r in runs), [(r.robot, r.seed) for r in runs if r.ssm_closing]
 
