@@ -60,6 +60,39 @@ def test_a_step_never_returns_nan_and_never_raises_anything_but_library_errors(q
         _check(planner, q, goal, obstacles, dt)
 
 
+def _person(draw_point, draw_speed):
+    """A human arm from a shoulder anywhere around the arm, its segments up to 0.5 m (zero
+    length too, coincident joints, inside the links), and velocities drawn by ``draw_speed``."""
+    segment = _vector(3, st.floats(-0.3, 0.3, allow_nan=False))
+    return st.builds(
+        lambda shoulder, segments, velocities: vpf_qp.HumanArm(*(shoulder + np.cumsum([np.zeros(3), *segments], axis=0)),
+                                                               velocities=velocities),
+        draw_point,
+        st.lists(segment, min_size=3, max_size=3),
+        st.lists(_vector(3, draw_speed), min_size=4, max_size=4).map(np.array),
+    )
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    q=_vector(ROBOT.nv, SANE),
+    goal=st.one_of(_vector(3, SANE), _vector(ROBOT.nv, SANE)),
+    people=st.lists(_person(_near_arm_point(), st.floats(-2.0, 2.0)), min_size=1, max_size=3),
+    dt=st.floats(0.001, 0.1),
+)
+def test_a_step_with_people_speed_and_separation_monitoring_and_the_hold_stays_finite(q, goal, people, dt):
+    """People anywhere, even inside the links: SSM and the SSM hold's extra solves keep the
+    command finite and within the limits."""
+    from vpf_qp.config import SSM_HOLD_WEIGHT, PlannerConfig
+    from vpf_qp.ssm import SsmConfig
+
+    planner = vpf_qp.Planner(ROBOT, PlannerConfig(w_ssm_hold=SSM_HOLD_WEIGHT), ssm=SsmConfig())
+    for _ in range(3):
+        _check(planner, q, goal, people, dt)
+
+
+
 @pytest.mark.parametrize("value", [math.nan, math.inf, 1e300])
 def test_hostile_obstacles_are_refused_at_construction(value):
     with pytest.raises(vpf_qp.InputError):
