@@ -429,6 +429,7 @@ class Planner:
             # last tracked arm; with nothing to evade the arm stops along its path.
             if not result.evading(pairs.approach, config.stale_approach_speed):
                 dq = qp.brake(state.dq_prev, self.ddq_max, dt, self._joint_bounds(q, state.dq_prev, dt)[0])
+                result = dataclasses.replace(result, held=None)  # the command is no QP answer
         if self.oscillation == "virtual_target":
             ee_distance = float(distances.distance[self._ee_capsules].min(initial=math.inf))
             self._monitor.observe(ee_distance, goal_distance, float(np.linalg.norm(v_att)), dt)
@@ -485,7 +486,8 @@ class Planner:
             ssm_scale=ssm_scale,
             escape_margin=None if escape is None else escape.margin,
             faults=faults,
-            ssm_held_links=() if result.held is None else tuple(np.unique(pairs.links[result.held]).tolist()),
+            ssm_held_links=(() if result.held is None or resolution.fallback == "brake"
+                            else tuple(np.unique(pairs.links[result.held]).tolist())),
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
             info = dataclasses.replace(info, faults=faults + ("overrun",))
