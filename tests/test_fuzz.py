@@ -9,7 +9,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import vpf_qp
+from vpf_qp.config import SSM_HOLD_WEIGHT, PlannerConfig
 from vpf_qp.robots import load_robot
+from vpf_qp.ssm import SsmConfig
 
 ROBOT = load_robot("mico2")
 HOSTILE = st.sampled_from([math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, 1e-300, 5.0, -5.0])
@@ -84,9 +86,6 @@ def _person(draw_point, draw_speed):
 def test_a_step_with_people_speed_and_separation_monitoring_and_the_hold_stays_finite(q, goal, people, dt):
     """People anywhere, even inside the links: SSM and the SSM hold's extra solves keep the
     command finite and within the limits."""
-    from vpf_qp.config import SSM_HOLD_WEIGHT, PlannerConfig
-    from vpf_qp.ssm import SsmConfig
-
     planner = vpf_qp.Planner(ROBOT, PlannerConfig(w_ssm_hold=SSM_HOLD_WEIGHT), ssm=SsmConfig())
     for _ in range(3):
         _check(planner, q, goal, people, dt)

@@ -486,8 +486,7 @@ class Planner:
             ssm_scale=ssm_scale,
             escape_margin=None if escape is None else escape.margin,
             faults=faults,
-            ssm_held_links=(() if result.held is None or resolution.fallback == "brake"
-                            else tuple(np.unique(pairs.links[result.held]).tolist())),
+            ssm_held_links=() if result.held is None else tuple(np.unique(pairs.links[result.held]).tolist()),
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
             info = dataclasses.replace(info, faults=faults + ("overrun",))
@@ -630,7 +629,8 @@ class Planner:
         :data:`SSM_HOLD_ROUNDS` rounds. A cost rather than a row, so that the bounds and the
         distance rows keep their priority and the QP never turns infeasible on it (hard rows
         turned evasions into collisions, docs/safety_results.md). Returns the resolution, its
-        problem and the held pairs' indices (None when none was needed).
+        problem and the held pairs' indices (None when none was needed, or when the answer is the
+        QP's brake: then the command holds nothing).
         """
         config, ssm = self.config, for_period(self.ssm, dt)
         candidate = person[pairs.obstacles]
@@ -648,7 +648,7 @@ class Planner:
             terms[-1] = tasks.repulsion(pairs.rate[held], -limit[held], config.w_ssm_hold)
             problem = qp.compose(terms, bounds, rows, workspace)
             resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
-        return resolution, problem, (held.nonzero()[0] if held.any() else None)
+        return resolution, problem, (held.nonzero()[0] if held.any() and resolution.fallback != "brake" else None)
 
     def _retarget(self, result: _Resolved, command: np.ndarray) -> _Resolved:
         """``result``'s QP (QP backends) with the cost ``||dq - command||^2`` alone: the joint
