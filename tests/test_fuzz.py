@@ -85,10 +85,13 @@ def _person(draw_point, draw_speed):
 )
 def test_a_step_with_people_speed_and_separation_monitoring_and_the_hold_stays_finite(q, goal, people, dt):
     """People anywhere, even inside the links: SSM and the SSM hold's extra solves keep the
-    command finite and within the limits."""
+    command finite and within the limits, and its compliance report finite."""
     planner = vpf_qp.Planner(ROBOT, PlannerConfig(w_ssm_hold=SSM_HOLD_WEIGHT), ssm=SsmConfig())
     for _ in range(3):
-        _check(planner, q, goal, people, dt)
+        step = _check(planner, q, goal, people, dt)
+        if step is not None:
+            closing = step.info.ssm_closing_speed
+            assert math.isfinite(closing) and closing >= 0.0 and (closing > 0.0) == bool(step.info.ssm_closing_links)
 
 
 

@@ -1,6 +1,7 @@
 """The SSM hold (``PlannerConfig.w_ssm_hold``): with it, no arm point closes on a person inside
 the protective separation distance of its own approach; without it (the default) the arm
-evades, and a retreat of one point can bring another closer."""
+evades, and a retreat of one point can bring another closer. Either way the step reports the
+command's own compliance (``StepInfo.ssm_closing_links``, ``ssm_closing_speed``)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 import vpf_qp
+from vpf_qp import planner as planner_module
 from vpf_qp import qp
 from vpf_qp.config import SSM_HOLD_WEIGHT, PlannerConfig
 from vpf_qp.distance import capsule_distances
@@ -41,14 +43,20 @@ def _pair_distances(robot, q, person) -> np.ndarray:
     return capsule_distances(*robot.capsule_segments(), pack_obstacles([person]), check=False).distance
 
 
-def _excess(robot, planner, q, dq, person) -> float:
-    """The largest amount (m/s) by which a robot-person pair's approach under ``dq`` exceeds
-    the fastest whose S_p its distance allows, the approach from the true distances' change."""
+def _pair_excess(robot, planner, q, dq, person) -> tuple[np.ndarray, np.ndarray]:
+    """The amount (m/s) by which each robot-person pair's approach under ``dq`` exceeds the
+    fastest whose S_p its distance allows, the approach from the true distances' change, and
+    the pairs' distances (m), both (capsules, person capsules)."""
     d = _pair_distances(robot, q, person)
     eps = 1e-4
     approach = (d - _pair_distances(robot, robot.integrate(q, dq, eps), person)) / eps
     limit = approach_limit(d, qp.stop_time(dq, planner.ddq_max), for_period(planner.ssm, DT))
-    return float((approach - limit).max())
+    return approach - limit, d
+
+
+def _excess(robot, planner, q, dq, person) -> float:
+    """The largest excess of :func:`_pair_excess`."""
+    return float(_pair_excess(robot, planner, q, dq, person)[0].max())
 
 
 def _approaches(robot, count: int, seed: int = 2):
@@ -112,3 +120,46 @@ def test_the_hold_weight_is_validated():
         PlannerConfig(w_ssm_hold=-1.0)
     with pytest.raises(ConfigError, match="w_ssm_hold"):
         PlannerConfig(w_ssm_hold=float("nan"))
+
+
+#: How far the step's own excess (the pairs' rates at their closest points) and a finite
+#: difference of the true distances may disagree (m/s): first order over 1e-4 s.
+RATE_AGREEMENT = 1e-3
+
+
+@pytest.mark.parametrize("w_ssm_hold", [0.0, SSM_HOLD_WEIGHT])
+def test_the_step_reports_the_approach_its_own_command_makes_inside_the_protective_distance(robot, w_ssm_hold):
+    tolerance = planner_module.SSM_HOLD_TOLERANCE
+    reported = []
+    for q0, person_at in _approaches(robot, 19):
+        planner = vpf_qp.Planner(robot, PlannerConfig(w_ssm_hold=w_ssm_hold), ssm=SsmConfig())
+        q = q0.copy()
+        for i in range(STEPS):
+            person = person_at(i * DT)
+            step = planner.step(q, q0, [person], DT)
+            info = step.info
+            excess, d = _pair_excess(robot, planner, q, step.dq, person)
+            excess = np.where(d < planner.config.predictive_reach, excess, -np.inf)  # the pairs it gathers
+            links = set(np.flatnonzero((excess > tolerance + RATE_AGREEMENT).any(axis=1)).tolist())
+            assert links <= set(info.ssm_closing_links)
+            assert set(info.ssm_closing_links) <= set(np.flatnonzero((excess > tolerance - RATE_AGREEMENT).any(axis=1)))
+            if info.ssm_closing_links:
+                assert info.ssm_closing_speed == pytest.approx(excess.max(), abs=RATE_AGREEMENT)
+            else:
+                assert info.ssm_closing_speed == 0.0 and excess.max() <= tolerance + RATE_AGREEMENT
+            reported.append(info.ssm_closing_speed)
+            q = robot.integrate(q, step.dq, DT)
+    if w_ssm_hold:
+        assert max(reported) <= HOLD_RESIDUAL
+    else:  # evading, the default closes inside S_p, and says so
+        assert max(reported) > 10 * HOLD_RESIDUAL
+
+
+def test_without_ssm_no_closing_is_reported(robot):
+    q0, person_at = next(_approaches(robot, 1, seed=5))
+    planner = vpf_qp.Planner(robot, PlannerConfig())
+    q = q0.copy()
+    for i in range(STEPS):
+        step = planner.step(q, q0, [person_at(i * DT)], DT)
+        assert step.info.ssm_closing_links == () and step.info.ssm_closing_speed == 0.0
+        q = robot.integrate(q, step.dq, DT)

@@ -62,8 +62,9 @@ POSTURE_GAIN = 1.0
 #: :meth:`Planner._hold_separation`): each round holds the pairs the last answer drove inside
 #: S_p, which can move others.
 SSM_HOLD_ROUNDS = 2
-#: A point approaching the person slower than this (m/s) is held still for SSM's purposes: the
-#: solvers' tolerance and the tracked distances' noise are of this order.
+#: A point approaching the person slower than this (m/s) is held still for SSM's purposes (the
+#: hold, and ``StepInfo.ssm_closing_links``): the solvers' tolerance and the tracked distances'
+#: noise are of this order.
 SSM_HOLD_TOLERANCE = 1e-3
 
 
@@ -127,6 +128,13 @@ class StepInfo:
       (0..1, the factor on the task speed) of speed and separation monitoring (None, None, 1
       without it). ``ssm_held_links``: with the SSM hold (``PlannerConfig.w_ssm_hold``), the link
       capsules whose approach to a person this step's command was held to S_p's bound.
+    * ``ssm_closing_links``: with SSM, the link capsules that the command sent (whatever the mode:
+      an evasion, a brake) moves towards a person faster than their separation's S_p allows
+      (:func:`vpf_qp.ssm.approach_limit` at the command's own stop time, beyond
+      ``SSM_HOLD_TOLERANCE``), and ``ssm_closing_speed`` (m/s, >= 0) the largest such excess:
+      the step's SSM compliance judged on what is sent, not on the previous command as the
+      scale is. Judged on the tracked arm and on the pairs the planner gathers (within
+      ``predictive_reach`` of a moving person). Empty and 0 when compliant or without SSM.
     """
 
     mode: str
@@ -158,6 +166,8 @@ class StepInfo:
     escape_margin: float | None = None
     faults: tuple[str, ...] = ()
     ssm_held_links: tuple[int, ...] = ()
+    ssm_closing_links: tuple[int, ...] = ()
+    ssm_closing_speed: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -445,6 +455,7 @@ class Planner:
                     row = int(np.argmin(distances.distance.min(axis=0)))  # the obstacle nearest the arm
                     self._start_detour(verdict, row, p_ee, ee_velocity, goal, obstacles, obstacle_set, dt)
 
+        closing_links, closing_speed = self._ssm_closing(pairs, person, dq, dt)
         faults = self._faults(q, resolution, result.relaxed_joints, stale)
         state.dq_prev = dq.copy()
         state.ee_velocity_prev = ee_velocity
@@ -487,6 +498,8 @@ class Planner:
             escape_margin=None if escape is None else escape.margin,
             faults=faults,
             ssm_held_links=() if result.held is None else tuple(np.unique(pairs.links[result.held]).tolist()),
+            ssm_closing_links=closing_links,
+            ssm_closing_speed=closing_speed,
         )
         if config.time_budget is not None and info.step_time > config.time_budget:
             info = dataclasses.replace(info, faults=faults + ("overrun",))
@@ -548,6 +561,24 @@ class Planner:
         v_r, a_stop = point_braking(jacobian, self._state.dq_prev, self.ddq_max, check=False)
         scale, protective = speed_scale(separation, v_r, None, for_period(self.ssm, dt), a_stop)
         return separation, protective, scale
+
+    def _approach_limit(self, pair_distance: np.ndarray, dq: np.ndarray, dt: float) -> np.ndarray:
+        """Per pair, the fastest approach (m/s) its separation's S_p allows a command ``dq``
+        (:func:`~vpf_qp.ssm.approach_limit`, at the stop time of ``dq`` itself)."""
+        return approach_limit(pair_distance, qp.stop_time(dq, self.ddq_max), for_period(self.ssm, dt))
+
+    def _ssm_closing(self, pairs: Pairs, person, dq: np.ndarray, dt: float) -> tuple[tuple[int, ...], float]:
+        """``StepInfo.ssm_closing_links`` and ``ssm_closing_speed`` of the command sent ``dq``."""
+        if person is None or not pairs.distance.size:
+            return (), 0.0
+        approach = -(pairs.rate @ dq)  # -n^T J_p dq, m/s
+        candidate = person[pairs.obstacles] & (approach > SSM_HOLD_TOLERANCE)
+        if candidate.any():  # every limit is >= 0: only a pair that approaches can exceed its own
+            excess = np.where(candidate, approach - self._approach_limit(pairs.distance, dq, dt), -np.inf)
+            closing = excess > SSM_HOLD_TOLERANCE
+            if closing.any():
+                return tuple(np.unique(pairs.links[closing]).tolist()), float(excess.max())
+        return (), 0.0
 
     # ------------------------------------------------------------------ resolution
     def _pairs(self, distances, obstacle_set) -> Pairs:
@@ -632,7 +663,7 @@ class Planner:
         problem and the held pairs' indices (None when none was needed, or when the answer is the
         QP's brake: then the command holds nothing).
         """
-        config, ssm = self.config, for_period(self.ssm, dt)
+        config = self.config
         candidate = person[pairs.obstacles]
         if not candidate.any():
             return resolution, problem, None
@@ -640,7 +671,7 @@ class Planner:
         terms = [*terms, None]
         for _ in range(SSM_HOLD_ROUNDS):
             dq = resolution.dq
-            limit = approach_limit(pair_distance, qp.stop_time(dq, self.ddq_max), ssm)
+            limit = self._approach_limit(pair_distance, dq, dt)
             over = candidate & ~held & (-(pairs.rate @ dq) > limit + SSM_HOLD_TOLERANCE)
             if not over.any():
                 break
