@@ -218,7 +218,9 @@ class Follower:
 @dataclass(frozen=True)
 class Case:
     """One scenario: robot, seed, start and goal (nv,) rad, duration (s), the person's motion
-    kind and joint trajectories, and the stream's parameters."""
+    kind and joint trajectories, and the stream's parameters. The true arm is evaluated once
+    per time asked (:meth:`joints`, :meth:`person`) and kept: the four methods' runs, the
+    proof and the escape search all ask for the same control ticks."""
 
     robot: str
     seed: int
@@ -233,6 +235,7 @@ class Case:
     noise: float
     dropout: float
     mean_burst: float
+    _arm: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def stream(self) -> SkeletonStream:
         return SkeletonStream(
@@ -241,8 +244,20 @@ class Case:
         )
 
     def joints(self, t: float) -> np.ndarray:
-        """(4, 3) true shoulder, elbow, wrist, hand at ``t`` (m)."""
-        return np.stack([self.trajectories[j](t) for j in ("shoulder", "elbow", "wrist", "hand")])
+        """(4, 3) true shoulder, elbow, wrist, hand at ``t`` (m), read-only."""
+        return self._true_arm(t)[0]
+
+    def person(self, t: float) -> ObstacleSet:
+        """The true arm's three capsules at ``t`` (:func:`_arm_set`)."""
+        return self._true_arm(t)[1]
+
+    def _true_arm(self, t: float) -> tuple[np.ndarray, ObstacleSet]:
+        arm = self._arm.get(t)
+        if arm is None:
+            joints = np.stack([self.trajectories[j](t) for j in ("shoulder", "elbow", "wrist", "hand")])
+            joints.flags.writeable = False  # shared by every caller
+            arm = self._arm[t] = (joints, _arm_set(joints))
+        return arm
 
 
 def _segment_time(a: np.ndarray, b: np.ndarray, peak: float) -> float:
@@ -559,7 +574,7 @@ def _escape_scores(robot, reach: ArmReach, case: Case, q: np.ndarray, commands: 
         within = ((q_i >= robot.q_lower) & (q_i <= robot.q_upper)).all(axis=1)
         ends = reach.moved(np.tile(np.arange(2 * k), alive.size), np.repeat(offsets[alive], 2 * k, axis=0)).reshape(-1, 2, 3)
         d = capsule_distances(np.ascontiguousarray(ends[:, 0]), np.ascontiguousarray(ends[:, 1]), np.tile(radii, alive.size),
-                              _arm_set(case.joints((tick + i) * dt)), check=False).distance
+                              case.person((tick + i) * dt), check=False).distance
         gap = d.min(axis=1).reshape(alive.size, k).min(axis=1) - d_safe
         margin[alive] = np.minimum(margin[alive], np.where(within, gap, -np.inf))
         survive = within & (gap >= 0.0)
@@ -784,7 +799,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             ends0 = np.concatenate((A, B)).copy()
         if t <= case.onset:  # how far the arm is from its start pose when the person sets off
             moved_at_onset = float(np.linalg.norm(np.concatenate((A, B)) - ends0, axis=1).max())
-        person = _arm_set(case.joints(t))
+        person = case.person(t)
         work = capsule_distances(A, B, R, person, out=work, check=False)
         d = float(work.distance.min())
         min_d = min(min_d, d)
@@ -810,7 +825,8 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             record.age.append(min(float(info.tracker_age), 1.0))
             record.state.append((q.copy(), dq_prev.copy()))
         if finite:  # the arm's own share of the closing: move it, hold the person
-            robot.update(robot.integrate(q, dq, dt), check=False)
+            q_next = robot.integrate(q, dq, dt)
+            robot.update(q_next, check=False)
             ahead = capsule_distances(*robot.capsule_segments(), person, check=False)
             closing = (d - float(ahead.distance.min())) / dt
             if d < config.d_safe:
@@ -824,7 +840,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
                 arrival = t
             if t >= case.human_end:
                 break
-        q = robot.integrate(q, dq, dt)
+        q = q_next
         dq_prev = dq
     d_safe = config.d_safe
     prove = judge == "all" or min_d < d_safe
