@@ -126,7 +126,7 @@ from vpf_qp.qp import stop_time
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
 from vpf_qp.sim import SPEED_TOLERANCE, simulate
-from vpf_qp.ssm import SsmConfig, for_period, protective_distance
+from vpf_qp.ssm import SsmConfig, approach_limit, for_period, protective_distance
 from vpf_qp.suites import random_human_arm
 from vpf_qp.tracking import SkeletonStream, SkeletonTracker
 
@@ -690,7 +690,13 @@ class Run:
 class Record:
     """Time series of one run: t, true distance, max |dq|, mode, tracker age (the figure), and
     the loop's state at each tick before its step, (q, last command) (rad, rad/s): where a
-    reaction from that tick would start (``benchmarks/detection.py``)."""
+    reaction from that tick would start (``benchmarks/detection.py``). SSM on the command sent
+    (``benchmarks/ssm_report.py``): ``closing``, whether the tick counts in
+    :attr:`Run.ssm_closing` (the nearest distance's closing against its S_p); ``pair_excess``
+    (m/s), the largest amount by which a robot-person capsule pair within ``predictive_reach``
+    closes, by the true distances' change, faster than its own separation's S_p allows
+    (:func:`vpf_qp.ssm.approach_limit`, -inf: none within reach); ``reported`` (m/s), the
+    step's own ``info.ssm_closing_speed``."""
 
     t: list = field(default_factory=list)
     distance: list = field(default_factory=list)
@@ -698,6 +704,9 @@ class Record:
     mode: list = field(default_factory=list)
     age: list = field(default_factory=list)
     state: list = field(default_factory=list)
+    closing: list = field(default_factory=list)
+    pair_excess: list = field(default_factory=list)
+    reported: list = field(default_factory=list)
 
 
 #: PlannerConfig settings a run changes, as sorted (name, value) pairs: empty for the defaults.
@@ -824,6 +833,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             record.mode.append(info.mode)
             record.age.append(min(float(info.tracker_age), 1.0))
             record.state.append((q.copy(), dq_prev.copy()))
+        inside_sp = False
         if finite:  # the arm's own share of the closing: move it, hold the person
             q_next = robot.integrate(q, dq, dt)
             robot.update(q_next, check=False)
@@ -832,7 +842,16 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             if d < config.d_safe:
                 arm_approach = max(arm_approach, closing)
             if closing > ARM_STILL:  # its stop decelerates the point uniformly (point_braking)
-                ssm_closing += d < protective_distance(None, closing, ssm, closing / stop_time(dq, planner.ddq_max))
+                inside_sp = d < protective_distance(None, closing, ssm, closing / stop_time(dq, planner.ddq_max))
+                ssm_closing += inside_sp
+            if record is not None:  # the same per pair, as the step's own report judges it
+                excess = (work.distance - ahead.distance) / dt - approach_limit(work.distance, stop_time(dq, planner.ddq_max), ssm)
+                record.pair_excess.append(float(np.max(excess, where=work.distance < config.predictive_reach, initial=-np.inf)))
+        elif record is not None:
+            record.pair_excess.append(math.nan)
+        if record is not None:
+            record.closing.append(inside_sp)
+            record.reported.append(info.ssm_closing_speed)
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:
