@@ -42,6 +42,18 @@ def test_control_loop_runs_and_prints_a_summary():
     assert "brake" not in match.group(4)
 
 
+def test_control_loop_with_ssm_reports_its_stops_and_the_commands_closing_inside_s_p():
+    out = _run(str(EXAMPLES / "control_loop.py"), "--seconds", "8", "--ssm").stdout
+    modes = re.search(r"modes \{(.*)\}$", out, flags=re.M)
+    ssm = re.search(r"^SSM: (\d+) steps halted, (\d+) commands closing inside S_p \(largest excess ([\d.]+) m/s\), "
+                    r"separation ([\d.]+) m$", out, flags=re.M)
+    assert modes and ssm, out
+    halted = int(ssm.group(1))
+    assert halted > 0 and f"'ssm_stop': {halted}" in modes.group(1)  # the person comes within S_p
+    # The evasion while halted closes some point inside S_p, and the loop hears of it.
+    assert int(ssm.group(2)) > 0 and float(ssm.group(3)) > 0.0
+
+
 def test_control_loop_realtime_option():
     # 0.2 s of wall-clock time at 100 Hz: the scheduler path with sleeping.
     out = _run(str(EXAMPLES / "control_loop.py"), "--seconds", "0.2", "--realtime").stdout
