@@ -904,17 +904,25 @@ def evaluate(task: tuple) -> list[Run]:
     name, seed, methods, short, *rest = task
     settings = rest[0] if rest else ()
     late = rest[1] if len(rest) > 1 else False
+    robot = worker_robot(name)
+    case = draw_case(robot, seed, short=short)
+    return [run_case(robot, worker_planner(name, method, settings), case, method, late=late) for method in methods]
+
+
+def worker_robot(name: str):
+    """The robot ``name``, loaded once per worker process."""
     if name not in _ROBOTS:
         _ROBOTS[name] = load_robot(name)
-    robot = _ROBOTS[name]
-    case = draw_case(robot, seed, short=short)
-    runs = []
-    for method in methods:
-        key = (name, method, settings)
-        if key not in _PLANNERS:
-            _PLANNERS[key] = make_planner(robot, method, settings)
-        runs.append(run_case(robot, _PLANNERS[key], case, method, late=late))
-    return runs
+    return _ROBOTS[name]
+
+
+def worker_planner(name: str, method: str, settings: Settings = ()) -> vpf_qp.Planner:
+    """The planner of ``method`` on :func:`worker_robot`'s ``name``, built once per worker
+    process (:func:`run_case` resets it)."""
+    key = (name, method, settings)
+    if key not in _PLANNERS:
+        _PLANNERS[key] = make_planner(worker_robot(name), method, settings)
+    return _PLANNERS[key]
 
 
 def rate_interval(events: int, n: int) -> tuple[float, float]:

@@ -34,7 +34,6 @@ import safety  # noqa: E402
 
 from vpf_qp import sweep  # noqa: E402
 from vpf_qp.planner import SSM_HOLD_TOLERANCE  # noqa: E402
-from vpf_qp.robots import load_robot  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -52,16 +51,12 @@ class Agreement:
 
 
 METHOD = "qp_ssm"
-_SETUP: dict = {}
 
 
 def analyse(task: tuple) -> Agreement:
     """Run (robot, seed, short) with QP + SSM and a :class:`safety.Record`; its tick counts."""
     name, seed, short = task
-    if name not in _SETUP:  # one robot and planner per worker process
-        robot = load_robot(name)
-        _SETUP[name] = robot, safety.make_planner(robot, METHOD)
-    robot, planner = _SETUP[name]
+    robot, planner = safety.worker_robot(name), safety.worker_planner(name, METHOD)
     record = safety.Record()
     safety.run_case(robot, planner, safety.draw_case(robot, seed, short=short), METHOD, record=record, judge="none")
     per_pair = np.array(record.pair_excess) > SSM_HOLD_TOLERANCE
