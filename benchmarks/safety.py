@@ -696,7 +696,11 @@ class Record:
     (m/s), the largest amount by which a robot-person capsule pair within ``predictive_reach``
     closes, by the true distances' change, faster than its own separation's S_p allows
     (:func:`vpf_qp.ssm.approach_limit`, -inf: none within reach); ``reported`` (m/s), the
-    step's own ``info.ssm_closing_speed``."""
+    step's own ``info.ssm_closing_speed``. Why the arm closes (``benchmarks/arm_closing.py``):
+    ``approach`` (m/s), the arm's own closing rate of the nearest true distance under the tick's
+    command, the person held (:attr:`Run.arm_approach`'s, nan for a non-finite command);
+    ``fallback``, the step's ``info.fallback``; ``tracked`` (m), its ``info.min_distance``, the
+    nearest distance to the tracked arm."""
 
     t: list = field(default_factory=list)
     distance: list = field(default_factory=list)
@@ -707,6 +711,9 @@ class Record:
     closing: list = field(default_factory=list)
     pair_excess: list = field(default_factory=list)
     reported: list = field(default_factory=list)
+    approach: list = field(default_factory=list)
+    fallback: list = field(default_factory=list)
+    tracked: list = field(default_factory=list)
 
 
 #: PlannerConfig settings a run changes, as sorted (name, value) pairs: empty for the defaults.
@@ -852,6 +859,9 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
         if record is not None:
             record.closing.append(inside_sp)
             record.reported.append(info.ssm_closing_speed)
+            record.approach.append(closing if finite else math.nan)
+            record.fallback.append(info.fallback)
+            record.tracked.append(info.min_distance)
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:

@@ -1,0 +1,129 @@
+"""When the arm itself closes on a person below d_safe, what is the planner doing?
+
+The safety suite (``benchmarks/safety.py``) splits its breaches by the arm's own approach
+(``Run.arm_approach``): a breach whose arm closed on the person faster than ``ARM_STILL`` while
+below ``d_safe`` counts in ``of them, arm closing``; the others are a person coming to an arm
+that stood or drew back. This tool re-runs the first kind, for one method and one rule, and
+sorts each such tick (true distance below ``d_safe``, the tick's command closing the nearest
+true distance, the person held, faster than ``ARM_STILL``) by what the step says of itself:
+
+* **relaxed**: the distance rows could not all be met within the joint limits and were relaxed
+  (``info.fallback == "distance_slack"``: a retreat from the tracked arm faster than the
+  acceleration limits allow); **braked**: no checked solution (``"brake"``); **feasible**: the
+  command met every row, on the tracked arm;
+* **tracked nearer**: the step's distance to the tracked arm (``info.min_distance``) was below the
+  true one, so the tracker saw the person closer than they were;
+* **reported**: the step's own SSM report (``info.ssm_closing_speed > 0``) flagged its command.
+
+    python benchmarks/arm_closing.py --merge benchmarks/results/full_run_2/seed_* benchmarks/results/full_run_2/bridge_*
+                                     [--method qp_ssm] [--rule detection|causal] [--executor dask --workers 2]
+
+prints one row per run, then the ticks per robot and in all. The runs are re-run at the
+checked-out commit, and a re-run whose closest approach differs from its runs file's is named
+(the checkout then behaves otherwise).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import safety  # noqa: E402
+
+from vpf_qp import sweep  # noqa: E402
+from vpf_qp.config import PlannerConfig  # noqa: E402
+
+#: The rules' escape flags: which breaches a rule holds against the method (docs/safety_results.md).
+RULES = {"causal": "causal_escape", "detection": "detected_escape"}
+#: The counts of :class:`Closing`, in table order.
+COUNTS = ("ticks", "relaxed", "braked", "feasible", "tracked_nearer", "reported", "ssm_stop")
+
+
+@dataclass(frozen=True)
+class Closing:
+    """One re-run: its ticks closing below d_safe and how many of them fall in each class, its
+    closest approach (m) in the re-run and in the runs file."""
+
+    robot: str
+    seed: int
+    kind: str
+    ticks: int
+    relaxed: int
+    braked: int
+    feasible: int
+    tracked_nearer: int
+    reported: int
+    ssm_stop: int
+    min_distance: float
+    recorded_distance: float
+
+
+def analyse(task: tuple[str, int, str, float]) -> Closing:
+    """Re-run (robot, seed, method) with a :class:`safety.Record` (the last item: the run's
+    closest approach in its runs file, m); its :class:`Closing`."""
+    name, seed, method, recorded = task
+    robot = safety.worker_robot(name)
+    case = safety.draw_case(robot, seed)
+    record = safety.Record()
+    run = safety.run_case(robot, safety.worker_planner(name, method), case, method, record=record, judge="none")
+    closing = (np.asarray(record.distance) < PlannerConfig().d_safe) & (np.asarray(record.approach) > safety.ARM_STILL)
+    ticks = np.flatnonzero(closing)
+    fallback = [record.fallback[k] for k in ticks]
+    return Closing(
+        robot=name, seed=seed, kind=case.kind, ticks=int(ticks.size),
+        relaxed=fallback.count("distance_slack"), braked=fallback.count("brake"), feasible=fallback.count(None),
+        tracked_nearer=int(np.sum(np.asarray(record.tracked)[ticks] < np.asarray(record.distance)[ticks])),
+        reported=int(np.sum(np.asarray(record.reported)[ticks] > 0.0)),
+        ssm_stop=sum(record.mode[k] == "ssm_stop" for k in ticks),
+        min_distance=run.min_distance, recorded_distance=recorded,
+    )
+
+
+def report(closings: list[Closing], command: str) -> str:
+    """The markdown report: one row per run, then the ticks per robot and in all."""
+    changed = [c for c in closings if c.min_distance != c.recorded_distance]
+    lines = [f"    {command}", "", f"{len(closings)} runs; re-runs whose closest approach differs from the runs file: "
+             + (", ".join(f"{c.robot} {c.seed}" for c in changed) if changed else "none"), "",
+             "| robot | seed | kind | " + " | ".join(COUNTS) + " | min dist (m) |", "|---|---|---|" + "---|" * (len(COUNTS) + 1)]
+    for c in closings:
+        lines.append(f"| {c.robot} | {c.seed} | {c.kind} | " + " | ".join(str(getattr(c, n)) for n in COUNTS)
+                     + f" | {c.min_distance:.3f} |")
+    lines += ["", "| robot | runs | runs with a relaxed tick | " + " | ".join(COUNTS) + " |", "|---|---|---|" + "---|" * len(COUNTS)]
+    for robot in [*dict.fromkeys(c.robot for c in closings), "all"]:
+        chosen = [c for c in closings if robot in (c.robot, "all")]
+        total = collections.Counter({n: sum(getattr(c, n) for c in chosen) for n in COUNTS})
+        lines.append(f"| {robot} | {len(chosen)} | {sum(c.relaxed > 0 for c in chosen)} | "
+                     + " | ".join(str(total[n]) for n in COUNTS) + " |")
+    return "\n".join(lines)
+
+
+def tasks_of(runs: list[safety.Run], method: str, rule: str) -> list[tuple[str, int, str, float]]:
+    """The (robot, seed, method, closest approach) of the ``method``'s breaches that ``rule``
+    holds against it (causally survivable, an escape shown) in which the arm closed."""
+    chosen = [r for r in runs if r.method == method and r.breach and r.causal_survivable and getattr(r, RULES[rule])
+              and r.arm_approach is not None and r.arm_approach > safety.ARM_STILL]
+    chosen.sort(key=lambda r: (safety.ROBOTS.index(r.robot), r.seed))
+    return [(r.robot, r.seed, r.method, r.min_distance) for r in chosen]
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--merge", type=Path, nargs="+", required=True,
+                        help="results directories of benchmarks/safety.py (merged as its --merge does)")
+    parser.add_argument("--method", default="qp_ssm", choices=list(safety.METHODS))
+    parser.add_argument("--rule", default="detection", choices=list(RULES))
+    sweep.add_executor_arguments(parser)
+    args = parser.parse_args(argv)
+    tasks = tasks_of(safety.merge(args.merge).runs, args.method, args.rule)
+    closings = sweep.map_runs(analyse, tasks, **sweep.executor_options(args), label="arm closing")
+    print(report(closings, "python benchmarks/arm_closing.py " + " ".join(argv if argv is not None else sys.argv[1:])))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""Why the arm closes on a person below d_safe (benchmarks/arm_closing.py and the fields of
+benchmarks/safety.py's Record it reads)."""
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import arm_closing  # noqa: E402
+import safety  # noqa: E402
+
+from vpf_qp.config import PlannerConfig  # noqa: E402
+
+#: A fast reach at panda that ends in contact within 27 ticks, the arm closing at 5 cm/s.
+ROBOT, SEED, METHOD = "panda", 53, "qp_ssm"
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    robot = safety.worker_robot(ROBOT)
+    record = safety.Record()
+    run = safety.run_case(robot, safety.worker_planner(ROBOT, METHOD), safety.draw_case(robot, SEED), METHOD, record=record,
+                          judge="none")
+    return run, record
+
+
+def test_the_record_holds_the_runs_own_approach_fallback_and_tracked_distance(recorded):
+    run, record = recorded
+    assert len(record.approach) == len(record.fallback) == len(record.tracked) == run.steps
+    below = np.asarray(record.distance) < PlannerConfig().d_safe
+    assert run.arm_approach is not None and run.arm_approach > safety.ARM_STILL
+    assert max(np.asarray(record.approach)[below]) == run.arm_approach  # the run's measure, tick by tick
+    assert set(record.fallback) <= {None, "distance_slack", "brake"}
+    tracked = np.asarray(record.tracked)
+    assert math.isinf(tracked[0])  # no frame delivered yet: no tracked arm
+    assert np.all(np.isfinite(tracked[below]))  # the person is tracked by the time they are near
+
+
+def test_each_closing_tick_is_relaxed_braked_or_feasible(recorded):
+    run, record = recorded
+    closing = arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance))
+    assert closing.min_distance == closing.recorded_distance == run.min_distance  # the re-run is the run
+    assert closing.ticks > 0
+    assert closing.relaxed + closing.braked + closing.feasible == closing.ticks
+    for count in ("tracked_nearer", "reported", "ssm_stop"):
+        assert 0 <= getattr(closing, count) <= closing.ticks
+    below = (np.asarray(record.distance) < PlannerConfig().d_safe) & (np.asarray(record.approach) > safety.ARM_STILL)
+    assert closing.relaxed == sum(f == "distance_slack" for f, b in zip(record.fallback, below) if b)
+
+
+def test_the_selection_follows_the_rule(recorded):
+    run, _ = recorded
+    base = dataclasses.replace(run, breach=True, causal_survivable=True, causal_escape=True, detected_escape=True,
+                               arm_approach=0.05)
+    runs = [
+        base,
+        dataclasses.replace(base, seed=1, detected_escape=False),  # lost before the detection
+        dataclasses.replace(base, seed=2, arm_approach=0.0),  # the arm stood
+        dataclasses.replace(base, seed=3, breach=False),
+        dataclasses.replace(base, seed=4, method="qp"),
+        dataclasses.replace(base, seed=5, causal_survivable=False),
+    ]
+    assert [t[1] for t in arm_closing.tasks_of(runs, METHOD, "detection")] == [SEED]
+    assert [t[1] for t in arm_closing.tasks_of(runs, METHOD, "causal")] == [1, SEED]
+
+
+def test_the_table_sums_the_runs(recorded):
+    run, _ = recorded
+    closing = arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance))
+    other = dataclasses.replace(closing, seed=SEED + 1, recorded_distance=1.0)
+    text = arm_closing.report([closing, other], "python benchmarks/arm_closing.py")
+    assert f"{ROBOT} {SEED + 1}" in text.splitlines()[2]  # the re-run that differs from its file is named
+    row = next(line for line in text.splitlines() if line.startswith("| all |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[1] == "2" and cells[3] == str(2 * closing.ticks)
