@@ -26,7 +26,6 @@ checked-out commit, and a re-run whose closest approach differs from its runs fi
 from __future__ import annotations
 
 import argparse
-import collections
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,8 +38,9 @@ import safety  # noqa: E402
 from vpf_qp import sweep  # noqa: E402
 from vpf_qp.config import PlannerConfig  # noqa: E402
 
-#: The rules' escape flags: which breaches a rule holds against the method (docs/safety_results.md).
-RULES = {"causal": "causal_escape", "detection": "detected_escape"}
+#: Each rule's set of runs with an escape shown (:data:`safety.SETS`): the breaches it holds
+#: against the method (docs/safety_results.md).
+RULES = {"causal": safety.SETS[("causal", "escape")][1], "detection": safety.SETS[("detected", "escape")][1]}
 #: The counts of :class:`Closing`, in table order.
 COUNTS = ("ticks", "relaxed", "braked", "feasible", "tracked_nearer", "reported", "ssm_stop")
 
@@ -97,7 +97,7 @@ def report(closings: list[Closing], command: str) -> str:
     lines += ["", "| robot | runs | runs with a relaxed tick | " + " | ".join(COUNTS) + " |", "|---|---|---|" + "---|" * len(COUNTS)]
     for robot in [*dict.fromkeys(c.robot for c in closings), "all"]:
         chosen = [c for c in closings if robot in (c.robot, "all")]
-        total = collections.Counter({n: sum(getattr(c, n) for c in chosen) for n in COUNTS})
+        total = {n: sum(getattr(c, n) for c in chosen) for n in COUNTS}
         lines.append(f"| {robot} | {len(chosen)} | {sum(c.relaxed > 0 for c in chosen)} | "
                      + " | ".join(str(total[n]) for n in COUNTS) + " |")
     return "\n".join(lines)
@@ -105,8 +105,8 @@ def report(closings: list[Closing], command: str) -> str:
 
 def tasks_of(runs: list[safety.Run], method: str, rule: str) -> list[tuple[str, int, str, float]]:
     """The (robot, seed, method, closest approach) of the ``method``'s breaches that ``rule``
-    holds against it (causally survivable, an escape shown) in which the arm closed."""
-    chosen = [r for r in runs if r.method == method and r.breach and r.causal_survivable and getattr(r, RULES[rule])
+    holds against it (an escape shown) in which the arm closed."""
+    chosen = [r for r in runs if r.method == method and r.breach and RULES[rule](r)
               and r.arm_approach is not None and r.arm_approach > safety.ARM_STILL]
     chosen.sort(key=lambda r: (safety.ROBOTS.index(r.robot), r.seed))
     return [(r.robot, r.seed, r.method, r.min_distance) for r in chosen]

@@ -28,6 +28,12 @@ def recorded():
     return run, record
 
 
+@pytest.fixture(scope="module")
+def closing(recorded):
+    run, _ = recorded
+    return arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance))
+
+
 def test_the_record_holds_the_runs_own_approach_fallback_and_tracked_distance(recorded):
     run, record = recorded
     assert len(record.approach) == len(record.fallback) == len(record.tracked) == run.steps
@@ -40,9 +46,8 @@ def test_the_record_holds_the_runs_own_approach_fallback_and_tracked_distance(re
     assert np.all(np.isfinite(tracked[below]))  # the person is tracked by the time they are near
 
 
-def test_each_closing_tick_is_relaxed_braked_or_feasible(recorded):
+def test_each_closing_tick_is_relaxed_braked_or_feasible(recorded, closing):
     run, record = recorded
-    closing = arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance))
     assert closing.min_distance == closing.recorded_distance == run.min_distance  # the re-run is the run
     assert closing.ticks > 0
     assert closing.relaxed + closing.braked + closing.feasible == closing.ticks
@@ -62,15 +67,13 @@ def test_the_selection_follows_the_rule(recorded):
         dataclasses.replace(base, seed=2, arm_approach=0.0),  # the arm stood
         dataclasses.replace(base, seed=3, breach=False),
         dataclasses.replace(base, seed=4, method="qp"),
-        dataclasses.replace(base, seed=5, causal_survivable=False),
+        dataclasses.replace(base, seed=5, causal_survivable=False, causal_escape=False, detected_escape=False),  # proven lost
     ]
     assert [t[1] for t in arm_closing.tasks_of(runs, METHOD, "detection")] == [SEED]
     assert [t[1] for t in arm_closing.tasks_of(runs, METHOD, "causal")] == [1, SEED]
 
 
-def test_the_table_sums_the_runs(recorded):
-    run, _ = recorded
-    closing = arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance))
+def test_the_table_sums_the_runs(closing):
     other = dataclasses.replace(closing, seed=SEED + 1, recorded_distance=1.0)
     text = arm_closing.report([closing, other], "python benchmarks/arm_closing.py")
     assert f"{ROBOT} {SEED + 1}" in text.splitlines()[2]  # the re-run that differs from its file is named
