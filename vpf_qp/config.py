@@ -173,6 +173,10 @@ class PlannerConfig:
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
     * ``slack_weight`` -- penalty on the distance-row slack used only when the hard problem is
       infeasible.
+    * ``slack_distance_power`` -- >= 0 (0, off): with the rows relaxed, weigh each row's slack
+      by ``(d_safe / max(d, 5 mm))^p`` for its pair at ``d`` m
+      (:func:`vpf_qp.qp.distance_slack_weights`), so that the nearest pairs give way last. 0
+      gives every row ``slack_weight``. Needs ``d_safe`` > 0.
 
     Oscillation handling (section 2.3):
 
@@ -259,6 +263,7 @@ class PlannerConfig:
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
     slack_weight: float = 1e4
+    slack_distance_power: float = 0.0
     # --- oscillation handling ---
     repulsion_appearances: int = 2
     oscillation_window: int = 20
@@ -289,7 +294,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty stale_approach_speed escape_horizon d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed escape_horizon slack_distance_power d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:
@@ -309,6 +314,8 @@ class PlannerConfig:
             (self.d_1 < self.d_max, f"d_1 ({self.d_1}) must be smaller than d_max ({self.d_max})"),
             (self.theta_1 < self.theta_max, f"theta_1 ({self.theta_1}) must be smaller than theta_max ({self.theta_max})"),
             (self.d_safe < self.d_influence, f"d_safe ({self.d_safe}) must be smaller than d_influence ({self.d_influence})"),
+            (self.d_safe > 0 or self.slack_distance_power == 0,
+             f"slack_distance_power ({self.slack_distance_power}) needs d_safe > 0: the weights are relative to it"),
             (self.start_speed_floor < 1.0, f"start_speed_floor ({self.start_speed_floor}) must be below 1 (a fraction of the plateau speed)"),
             (self.retreat_derate <= 1.0, f"retreat_derate ({self.retreat_derate}) must be in [0, 1]: a share of the retreat acceleration"),
             (self.position_limit_gain <= 1.0, f"position_limit_gain ({self.position_limit_gain}) must be in (0, 1]"),

@@ -23,10 +23,12 @@ class Bounds:
 
 @dataclass(frozen=True)
 class Inequalities:
-    """Rows ``G dq <= h``: ``G`` (m, nv), ``h`` (m,)."""
+    """Rows ``G dq <= h``: ``G`` (m, nv), ``h`` (m,); ``distance`` (m,), m: for distance rows,
+    the surface distance of each row's pair (None for other rows)."""
 
     G: np.ndarray
     h: np.ndarray
+    distance: np.ndarray | None = None
 
 
 class JointPositionLimit:
@@ -253,7 +255,7 @@ class LinkDistanceLimit:
         can give (see the class).
         """
         rate, approach = pair_rates(normal, jacobian, obstacle_velocity)
-        return Inequalities(-rate, self._bounds(distance, rate, approach, dt, dq_prev)[1])
+        return Inequalities(-rate, self._bounds(distance, rate, approach, dt, dq_prev)[1], distance)
 
     def rows(
         self, distance: np.ndarray, rate: np.ndarray, approach: np.ndarray, *, dt: float, dq_prev: np.ndarray
@@ -265,7 +267,7 @@ class LinkDistanceLimit:
         rows of the pairs :meth:`active` selects, in their order.
         """
         selected, h = self._bounds(distance, rate, approach, dt, dq_prev)
-        return Inequalities(-rate[selected], h[selected])
+        return Inequalities(-rate[selected], h[selected], distance[selected])
 
     def _bounds(self, distance, rate, approach, dt, dq_prev) -> tuple[np.ndarray, np.ndarray]:
         """(m,) bool: which pairs get a row; (m,) their ``h`` (the rows' ``G`` is ``-rate``)."""

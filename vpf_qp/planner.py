@@ -633,19 +633,21 @@ class Planner:
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
                 terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
-        resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
+        slack_weight = self._slack_weight(rows)
+        resolution = qp.solve_checked(self.backend, problem, slack_weight, braking)
         held = None
         if person is not None and config.w_ssm_hold > 0.0:
             resolution, problem, held = self._hold_separation(
-                resolution, problem, terms, bounds, rows, workspace, braking, pairs, pair_distance, person, dt
+                resolution, problem, terms, bounds, rows, slack_weight, workspace, braking, pairs, pair_distance, person, dt
             )
         relaxed_joints = tuple(relaxed.nonzero()[0].tolist()) if relaxed.any() else ()
         return _Resolved(resolution.dq, resolution, repulsion, relaxed_joints, int(rows.h.size), problem, yielding,
                          held, bounds, rows, braking)
 
     def _hold_separation(
-        self, resolution: qp.Resolution, problem, terms: list, bounds: Bounds, rows: Inequalities, workspace: qp.Workspace,
-        braking, pairs: Pairs, pair_distance: np.ndarray, person: np.ndarray, dt: float,
+        self, resolution: qp.Resolution, problem, terms: list, bounds: Bounds, rows: Inequalities,
+        slack_weight: float | np.ndarray, workspace: qp.Workspace, braking, pairs: Pairs, pair_distance: np.ndarray,
+        person: np.ndarray, dt: float,
     ) -> tuple[qp.Resolution, qpsolvers.Problem, np.ndarray | None]:
         """The SSM hold (``w_ssm_hold`` > 0): no arm point may close on a person inside the S_p
         of its own approach.
@@ -678,15 +680,21 @@ class Planner:
             held |= over
             terms[-1] = tasks.repulsion(pairs.rate[held], -limit[held], config.w_ssm_hold)
             problem = qp.compose(terms, bounds, rows, workspace)
-            resolution = qp.solve_checked(self.backend, problem, config.slack_weight, braking)
+            resolution = qp.solve_checked(self.backend, problem, slack_weight, braking)
         return resolution, problem, (held.nonzero()[0] if held.any() and resolution.fallback != "brake" else None)
+
+    def _slack_weight(self, rows: Inequalities) -> float | np.ndarray:
+        """The weight of each distance row's slack when the rows are relaxed (``slack_weight``,
+        or per row by its pair's distance with ``slack_distance_power``)."""
+        config = self.config
+        return qp.distance_slack_weights(config.slack_weight, rows.distance, config.d_safe, config.slack_distance_power)
 
     def _retarget(self, result: _Resolved, command: np.ndarray) -> _Resolved:
         """``result``'s QP (QP backends) with the cost ``||dq - command||^2`` alone: the joint
         velocity nearest to ``command`` (nv,) rad/s under the same bounds and rows, solved in
         the same workspace (the first answer is superseded)."""
         problem = qp.compose([tasks.joint_velocity(command, 1.0)], result.bounds, result.rows, self._qp_workspace)
-        resolution = qp.solve_checked(self.backend, problem, self.config.slack_weight, result.braking)
+        resolution = qp.solve_checked(self.backend, problem, self._slack_weight(result.rows), result.braking)
         return dataclasses.replace(result, dq=resolution.dq, resolution=resolution, problem=problem, yielding=None, held=None)
 
     def _escape_plan(self, q, dq, dt, obstacle_set, pairs: Pairs) -> EscapePlan | None:

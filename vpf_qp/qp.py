@@ -101,22 +101,40 @@ def violation(problem: qpsolvers.Problem, x: np.ndarray | None) -> float:
     return primal_residual(problem, x)
 
 
-def with_distance_slack(problem: qpsolvers.Problem, slack_weight: float) -> qpsolvers.Problem:
-    """The problem with one slack ``s_i >= 0`` per row: ``G dq - s <= h``, cost ``w (s^2 + s)``.
+def with_distance_slack(problem: qpsolvers.Problem, slack_weight: float | np.ndarray) -> qpsolvers.Problem:
+    """The problem with one slack ``s_i >= 0`` per row: ``G dq - s <= h``, cost
+    ``sum_i w_i (s_i^2 + s_i)``, with ``w_i`` = ``slack_weight`` (one for every row) or its
+    ``i``-th entry ((m,), e.g. :func:`distance_slack_weights`).
 
     The linear part makes the penalty exact for small violations (a pure quadratic would let the
     solver trade a little distance for a little tracking); the quadratic part keeps it strictly
     convex.
     """
     nv, m = problem.q.size, problem.h.size
+    weight = np.broadcast_to(np.asarray(slack_weight, dtype=float), (m,))
     P = np.zeros((nv + m, nv + m))
     P[:nv, :nv] = problem.P
-    P[nv:, nv:] = np.eye(m) * slack_weight
-    c = np.concatenate((problem.q, np.full(m, slack_weight)))
+    P[nv:, nv:] = np.diag(weight)
+    c = np.concatenate((problem.q, weight))
     G = np.hstack((problem.G, -np.eye(m)))
     lb = np.concatenate((problem.lb, np.zeros(m)))
     ub = np.concatenate((problem.ub, np.full(m, np.inf)))
     return qpsolvers.Problem(P, c, G, problem.h, lb=lb, ub=ub)
+
+
+#: Pair distance (m) below which :func:`distance_slack_weights` stops growing: a pair at
+#: contact or inside the arm (``d <= 0``) gets the weight of one at 5 mm.
+SLACK_DISTANCE_FLOOR = 0.005
+
+
+def distance_slack_weights(slack_weight: float, distance: np.ndarray, d_safe: float, power: float) -> float | np.ndarray:
+    """Per-row slack weights ``w_i = slack_weight (d_safe / max(d_i, 5 mm))^power`` for distance
+    rows whose pairs are ``distance`` (m,) m apart: relaxed, the rows of the nearest pairs give
+    way last. ``slack_weight`` is the weight of a pair at ``d_safe`` (m, > 0 when ``power`` > 0);
+    ``power`` 0 returns ``slack_weight`` itself, the same weight for every row."""
+    if power == 0.0:
+        return slack_weight
+    return slack_weight * (d_safe / np.maximum(distance, SLACK_DISTANCE_FLOOR)) ** power
 
 
 def stop_time(dq: np.ndarray, ddq_max: np.ndarray) -> float:
@@ -149,12 +167,13 @@ def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float, bounds: Bounds | 
 
 
 def solve_checked(
-    backend, problem: qpsolvers.Problem, slack_weight: float, braking: Callable[[], np.ndarray]
+    backend, problem: qpsolvers.Problem, slack_weight: float | np.ndarray, braking: Callable[[], np.ndarray]
 ) -> Resolution:
     """Solve with ``backend``, check the answer, relax the distance rows, or brake.
 
-    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``braking()`` gives the command to use
-    when nothing checked is found (see :func:`brake`), computed only then.
+    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``slack_weight`` weighs the relaxed
+    rows' slack (:func:`with_distance_slack`); ``braking()`` gives the command to use when
+    nothing checked is found (see :func:`brake`), computed only then.
     """
     solution = backend.solve(problem, initvals=None, residual=False)
     solve_time = solution.solve_time
