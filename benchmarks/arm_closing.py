@@ -11,6 +11,9 @@ true distance, the person held, faster than ``ARM_STILL``) by what the step says
   (``info.fallback == "distance_slack"``: a retreat from the tracked arm faster than the
   acceleration limits allow); **braked**: no checked solution (``"brake"``); **feasible**: the
   command met every row, on the tracked arm;
+* **several rows**: of the relaxed ticks, those whose command exceeds two or more distance rows
+  (``Record.violated``), where the slack's weights set the trade between pairs
+  (``PlannerConfig.slack_distance_power``);
 * **tracked nearer**: the step's distance to the tracked arm (``info.min_distance``) was below the
   true one, so the tracker saw the person closer than they were;
 * **reported**: the step's own SSM report (``info.ssm_closing_speed > 0``) flagged its command.
@@ -42,7 +45,7 @@ from vpf_qp.config import PlannerConfig  # noqa: E402
 #: against the method (docs/safety_results.md).
 RULES = {"causal": safety.SETS[("causal", "escape")][1], "detection": safety.SETS[("detected", "escape")][1]}
 #: The counts of :class:`Closing`, in table order.
-COUNTS = ("ticks", "relaxed", "braked", "feasible", "tracked_nearer", "reported", "ssm_stop")
+COUNTS = ("ticks", "relaxed", "several_rows", "braked", "feasible", "tracked_nearer", "reported", "ssm_stop")
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,7 @@ class Closing:
     kind: str
     ticks: int
     relaxed: int
+    several_rows: int
     braked: int
     feasible: int
     tracked_nearer: int
@@ -77,7 +81,9 @@ def analyse(task: tuple[str, int, str, float]) -> Closing:
     fallback = [record.fallback[k] for k in ticks]
     return Closing(
         robot=name, seed=seed, kind=case.kind, ticks=int(ticks.size),
-        relaxed=fallback.count("distance_slack"), braked=fallback.count("brake"), feasible=fallback.count(None),
+        relaxed=fallback.count("distance_slack"),
+        several_rows=sum(f == "distance_slack" and record.violated[k] >= 2 for f, k in zip(fallback, ticks)),
+        braked=fallback.count("brake"), feasible=fallback.count(None),
         tracked_nearer=int(np.sum(np.asarray(record.tracked)[ticks] < np.asarray(record.distance)[ticks])),
         reported=int(np.sum(np.asarray(record.reported)[ticks] > 0.0)),
         ssm_stop=sum(record.mode[k] == "ssm_stop" for k in ticks),

@@ -122,7 +122,7 @@ from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
 from vpf_qp.escape import ChainMotion, Sequences
 from vpf_qp.geometry import ARM_JOINTS, HumanArm, ObstacleSet
-from vpf_qp.qp import stop_time
+from vpf_qp.qp import FEASIBILITY_TOLERANCE, stop_time
 from vpf_qp.robots import load_robot
 from vpf_qp.scenarios import PathFrame
 from vpf_qp.sim import SPEED_TOLERANCE, simulate
@@ -700,7 +700,9 @@ class Record:
     ``approach`` (m/s), the arm's own closing rate of the nearest true distance under the tick's
     command, the person held (:attr:`Run.arm_approach`'s, nan for a non-finite command);
     ``fallback``, the step's ``info.fallback``; ``tracked`` (m), its ``info.min_distance``, the
-    nearest distance to the tracked arm."""
+    nearest distance to the tracked arm; ``violated``, how many distance rows of the step's QP
+    (:attr:`vpf_qp.Planner.last_problem`) the command exceeds by more than
+    :data:`vpf_qp.qp.FEASIBILITY_TOLERANCE` (0 without a QP or rows)."""
 
     t: list = field(default_factory=list)
     distance: list = field(default_factory=list)
@@ -714,10 +716,19 @@ class Record:
     approach: list = field(default_factory=list)
     fallback: list = field(default_factory=list)
     tracked: list = field(default_factory=list)
+    violated: list = field(default_factory=list)
 
 
 #: PlannerConfig settings a run changes, as sorted (name, value) pairs: empty for the defaults.
 Settings = tuple[tuple[str, float], ...]
+
+
+def violated_rows(problem, dq: np.ndarray) -> int:
+    """How many rows ``G dq <= h`` of ``problem`` the command ``dq`` (nv,) rad/s exceeds by more
+    than :data:`vpf_qp.qp.FEASIBILITY_TOLERANCE` m/s (0 for no problem, or one without rows)."""
+    if problem is None or problem.G is None:
+        return 0
+    return int(np.count_nonzero(problem.G @ dq - problem.h > FEASIBILITY_TOLERANCE))
 
 
 def make_planner(robot, method: str, settings: Settings = ()) -> vpf_qp.Planner:
@@ -862,6 +873,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
             record.approach.append(closing if finite else math.nan)
             record.fallback.append(info.fallback)
             record.tracked.append(info.min_distance)
+            record.violated.append(violated_rows(planner.last_problem, dq))
         if d < 0.0 or not finite:
             break
         if at_goal and np.max(np.abs(dq)) <= SPEED_TOLERANCE:
