@@ -19,11 +19,14 @@ true distance, the person held, faster than ``ARM_STILL``) by what the step says
 * **reported**: the step's own SSM report (``info.ssm_closing_speed > 0``) flagged its command.
 
     python benchmarks/arm_closing.py --merge benchmarks/results/full_run_2/seed_* benchmarks/results/full_run_2/bridge_*
-                                     [--method qp_ssm] [--rule detection|causal] [--executor dask --workers 2]
+                                     [--method qp_ssm] [--rule detection|causal] [--set NAME=VALUE]
+                                     [--executor dask --workers 2]
 
 prints one row per run, then the ticks per robot and in all. The runs are re-run at the
-checked-out commit, and a re-run whose closest approach differs from its runs file's is named
-(the checkout then behaves otherwise).
+checked-out commit with their runs file's settings (``safety.py --set``), and ``--set`` on top,
+e.g. a default that changed since the runs' commit set back to the value they ran with. A re-run
+whose closest approach differs from its runs file's is named (the checkout then behaves
+otherwise).
 """
 
 from __future__ import annotations
@@ -68,14 +71,16 @@ class Closing:
     recorded_distance: float
 
 
-def analyse(task: tuple[str, int, str, float]) -> Closing:
-    """Re-run (robot, seed, method) with a :class:`safety.Record` (the last item: the run's
-    closest approach in its runs file, m); its :class:`Closing`."""
-    name, seed, method, recorded = task
+def analyse(task: tuple) -> Closing:
+    """Re-run (robot, seed, method, closest approach in the runs file (m)[, settings]) with a
+    :class:`safety.Record`, the PlannerConfig changed by ``settings`` (:data:`safety.Settings`);
+    its :class:`Closing`."""
+    name, seed, method, recorded, *rest = task
     robot = safety.worker_robot(name)
     case = safety.draw_case(robot, seed)
     record = safety.Record()
-    run = safety.run_case(robot, safety.worker_planner(name, method), case, method, record=record, judge="none")
+    planner = safety.worker_planner(name, method, rest[0] if rest else ())
+    run = safety.run_case(robot, planner, case, method, record=record, judge="none")
     closing = (np.asarray(record.distance) < PlannerConfig().d_safe) & (np.asarray(record.approach) > safety.ARM_STILL)
     ticks = np.flatnonzero(closing)
     fallback = [record.fallback[k] for k in ticks]
@@ -124,9 +129,18 @@ def main(argv: list[str] | None = None) -> None:
                         help="results directories of benchmarks/safety.py (merged as its --merge does)")
     parser.add_argument("--method", default="qp_ssm", choices=list(safety.METHODS))
     parser.add_argument("--rule", default="detection", choices=list(RULES))
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="settings",
+                        help="re-run with this PlannerConfig setting (repeatable) over the runs' own --set, e.g. a "
+                             "default that has changed since the runs' commit")
     sweep.add_executor_arguments(parser)
     args = parser.parse_args(argv)
-    tasks = tasks_of(safety.merge(args.merge).runs, args.method, args.rule)
+    merged = safety.merge(args.merge)
+    try:
+        # The runs' own settings first, so that --set overrides them.
+        settings = safety.parse_settings([*(f"{name}={value!r}" for name, value in merged.settings), *args.settings])
+    except ValueError as error:
+        parser.error(f"--set {error}")
+    tasks = [(*task, settings) for task in tasks_of(merged.runs, args.method, args.rule)]
     closings = sweep.map_runs(analyse, tasks, **sweep.executor_options(args), label="arm closing")
     print(report(closings, "python benchmarks/arm_closing.py " + " ".join(argv if argv is not None else sys.argv[1:])))
 

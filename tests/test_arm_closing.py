@@ -98,3 +98,25 @@ def test_the_record_counts_the_distance_rows_each_command_exceeds():
     assert 0 < closing.several_rows <= closing.relaxed
     below = (np.asarray(record.distance) < PlannerConfig().d_safe) & (np.asarray(record.approach) > safety.ARM_STILL)
     assert closing.several_rows == int(np.sum(below & (fallback == "distance_slack") & (violated >= 2)))
+
+
+def test_the_re_runs_take_the_runs_settings_with_set_on_top(tmp_path, monkeypatch, recorded):
+    """A chunk run with --set is re-run with its setting, and --set overrides it (a default that
+    changed since the runs' commit set back): the tasks carry the settings, and analyse uses them."""
+    run, _ = recorded
+    breach = dataclasses.replace(run, breach=True, causal_escape=True, arm_approach=0.05)
+    chunk = tmp_path / "chunk"
+    chunk.mkdir()
+    safety.write_runs(chunk / safety.RUNS_FILE, [breach], "abc1234", (("slack_distance_power", 4.0),))
+    seen = []
+    monkeypatch.setattr(arm_closing.sweep, "map_runs", lambda function, tasks, **_: seen.append(tasks) or [])
+    monkeypatch.setattr(arm_closing, "report", lambda closings, command: "")
+    arm_closing.main(["--merge", str(chunk), "--rule", "causal", "--executor", "serial"])
+    arm_closing.main(["--merge", str(chunk), "--rule", "causal", "--executor", "serial",
+                      "--set", "slack_distance_power=0", "--set", "escape_horizon=1.2"])
+    assert [tasks[0][4] for tasks in seen] == [(("slack_distance_power", 4.0),),
+                                                (("escape_horizon", 1.2), ("slack_distance_power", 0.0))]
+    with pytest.raises(SystemExit):
+        arm_closing.main(["--merge", str(chunk), "--set", "slack_distance_power=-1"])
+    changed = arm_closing.analyse((ROBOT, SEED, METHOD, run.min_distance, (("d_safe", 0.08),)))
+    assert changed.min_distance != run.min_distance
