@@ -731,13 +731,14 @@ def violated_rows(problem, dq: np.ndarray) -> int:
     return int(np.count_nonzero(problem.G @ dq - problem.h > FEASIBILITY_TOLERANCE))
 
 
-def make_planner(robot, method: str, settings: Settings = ()) -> vpf_qp.Planner:
+def make_planner(robot, method: str, settings: Settings = (), solver: str | None = None) -> vpf_qp.Planner:
     """The planner of ``method`` with the PlannerConfig ``settings`` changed (e.g.
     ``(("retreat_derate", 0.0),)``: the damper alone, the planner as it was before the
-    braking-distance bound)."""
-    solver, field_name, ssm = METHODS[method]
+    braking-distance bound), and its backend replaced by ``solver`` when given."""
+    own_solver, field_name, ssm = METHODS[method]
     config = PlannerConfig(**dict(settings))
-    return vpf_qp.Planner(robot, config, solver=solver, field=field_name, tracker=SkeletonTracker(), ssm=SSM if ssm else None)
+    return vpf_qp.Planner(robot, config, solver=solver or own_solver, field=field_name, tracker=SkeletonTracker(),
+                          ssm=SSM if ssm else None)
 
 
 def _feed(tracker: SkeletonTracker, frames: list, i_frame: int, t: float) -> int:
