@@ -83,18 +83,19 @@ def test_the_table_sums_the_runs(closing):
 
 
 def test_the_record_counts_the_distance_rows_each_command_exceeds():
-    """A lunge at ur5 whose closing ticks all have the rows relaxed, several of them exceeded: a
-    command the hard QP accepted exceeds none of its rows, a relaxed one at least one."""
-    name, seed = "ur5", 207
+    """A lunge at ur5 whose closing ticks all have the rows relaxed, several of them exceeded
+    under one slack weight for every row (at the default power the arm no longer closes there):
+    a command the hard QP accepted exceeds none of its rows, a relaxed one at least one."""
+    name, seed, uniform = "ur5", 207, (("slack_distance_power", 0.0),)
     robot = safety.worker_robot(name)
     record = safety.Record()
-    run = safety.run_case(robot, safety.worker_planner(name, METHOD), safety.draw_case(robot, seed), METHOD,
+    run = safety.run_case(robot, safety.worker_planner(name, METHOD, uniform), safety.draw_case(robot, seed), METHOD,
                           record=record, judge="none")
     assert len(record.violated) == run.steps
     fallback, violated = np.asarray(record.fallback, dtype=object), np.asarray(record.violated)
     assert np.all(violated[fallback == None] == 0)  # noqa: E711 (element-wise)
     assert np.all(violated[fallback == "distance_slack"] >= 1)
-    closing = arm_closing.analyse((name, seed, METHOD, run.min_distance))
+    closing = arm_closing.analyse((name, seed, METHOD, run.min_distance, uniform))
     assert 0 < closing.several_rows <= closing.relaxed
     below = (np.asarray(record.distance) < PlannerConfig().d_safe) & (np.asarray(record.approach) > safety.ARM_STILL)
     assert closing.several_rows == int(np.sum(below & (fallback == "distance_slack") & (violated >= 2)))

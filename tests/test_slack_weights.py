@@ -26,6 +26,8 @@ def test_the_weights_grow_as_the_pair_closes_and_stop_at_the_floor():
     assert np.all(np.diff(weights[:4]) > 0)
     assert np.all(weights[3:] == weights[3])  # contact and penetration: the floor's weight
     assert distance_slack_weights(1e4, distance, 0.05, 0.0) == 1e4  # off: one weight for every row
+    # Without a safety distance the weights are relative to the floor: none above slack_weight.
+    assert np.array_equal(distance_slack_weights(1e4, distance, 0.0, 2.0), 1e4 * (0.005 / np.maximum(distance, 0.005)) ** 2)
 
 
 @st.composite
@@ -79,11 +81,14 @@ def test_one_weight_or_one_per_row_builds_the_same_problem():
     assert np.array_equal(with_distance_slack(problem, np.array([3.0, 5.0])).q[2:], [3.0, 5.0])
 
 
-@pytest.mark.parametrize("changes", [{"slack_distance_power": -1.0}, {"slack_distance_power": np.nan},
-                                     {"slack_distance_power": 1.0, "d_safe": 0.0}])
+@pytest.mark.parametrize("changes", [{"slack_distance_power": -1.0}, {"slack_distance_power": np.nan}])
 def test_a_power_that_cannot_weigh_the_rows_is_a_config_error(changes):
     with pytest.raises(ConfigError, match="slack_distance_power"):
         vpf_qp.PlannerConfig(**changes)
+
+
+def test_a_planner_without_a_safety_distance_keeps_the_default_power():
+    assert vpf_qp.PlannerConfig(d_safe=0.0).slack_distance_power == 2.0
 
 
 class _Recording:

@@ -173,10 +173,14 @@ class PlannerConfig:
     * ``w_*`` -- cost weights (dimensionless relative weights; see docs/qp.md).
     * ``slack_weight`` -- penalty on the distance-row slack used only when the hard problem is
       infeasible.
-    * ``slack_distance_power`` -- >= 0 (0, off): with the rows relaxed, weigh each row's slack
-      by ``(d_safe / max(d, 5 mm))^p`` for its pair at ``d`` m
+    * ``slack_distance_power`` -- >= 0 (2): with the rows relaxed, weigh each row's slack by
+      ``(d_safe / max(d, 5 mm))^p`` for its pair at ``d`` m
       (:func:`vpf_qp.qp.distance_slack_weights`), so that the nearest pairs give way last. 0
-      gives every row ``slack_weight``. Needs ``d_safe`` > 0.
+      gives every row ``slack_weight``, the planner of the safety suite's full run. 2: on its
+      327 arm-closing breaches 58 breaches saved and none new, on 2,000 of its scenarios about
+      as many breaches and arrivals as 0; 4 saved more on the default backend, but proxsuite
+      and quadprog then failed the check on 5-9 % of the relaxed ticks and braked
+      (docs/safety_results.md). With ``d_safe`` = 0 the weights are relative to 5 mm.
 
     Oscillation handling (section 2.3):
 
@@ -263,7 +267,7 @@ class PlannerConfig:
     w_smoothness: float = 1e-3
     w_posture: float = 1e-4
     slack_weight: float = 1e4
-    slack_distance_power: float = 0.0
+    slack_distance_power: float = 2.0
     # --- oscillation handling ---
     repulsion_appearances: int = 2
     oscillation_window: int = 20
@@ -314,8 +318,6 @@ class PlannerConfig:
             (self.d_1 < self.d_max, f"d_1 ({self.d_1}) must be smaller than d_max ({self.d_max})"),
             (self.theta_1 < self.theta_max, f"theta_1 ({self.theta_1}) must be smaller than theta_max ({self.theta_max})"),
             (self.d_safe < self.d_influence, f"d_safe ({self.d_safe}) must be smaller than d_influence ({self.d_influence})"),
-            (self.d_safe > 0 or self.slack_distance_power == 0,
-             f"slack_distance_power ({self.slack_distance_power}) needs d_safe > 0: the weights are relative to it"),
             (self.start_speed_floor < 1.0, f"start_speed_floor ({self.start_speed_floor}) must be below 1 (a fraction of the plateau speed)"),
             (self.retreat_derate <= 1.0, f"retreat_derate ({self.retreat_derate}) must be in [0, 1]: a share of the retreat acceleration"),
             (self.position_limit_gain <= 1.0, f"position_limit_gain ({self.position_limit_gain}) must be in (0, 1]"),

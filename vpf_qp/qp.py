@@ -128,13 +128,15 @@ SLACK_DISTANCE_FLOOR = 0.005
 
 
 def distance_slack_weights(slack_weight: float, distance: np.ndarray, d_safe: float, power: float) -> float | np.ndarray:
-    """Per-row slack weights ``w_i = slack_weight (d_safe / max(d_i, 5 mm))^power`` for distance
-    rows whose pairs are ``distance`` (m,) m apart: relaxed, the rows of the nearest pairs give
-    way last. ``slack_weight`` is the weight of a pair at ``d_safe`` (m, > 0 when ``power`` > 0);
-    ``power`` 0 returns ``slack_weight`` itself, the same weight for every row."""
+    """Per-row slack weights ``w_i = slack_weight (d_ref / max(d_i, 5 mm))^power``,
+    ``d_ref = max(d_safe, 5 mm)``, for distance rows whose pairs are ``distance`` (m,) m apart:
+    relaxed, the rows of the nearest pairs give way last. ``slack_weight`` is the weight of a
+    pair at ``d_safe`` (m; with ``d_safe`` = 0, of a pair at 5 mm or nearer); ``power`` 0 returns
+    ``slack_weight`` itself, the same weight for every row."""
     if power == 0.0:
         return slack_weight
-    return slack_weight * (d_safe / np.maximum(distance, SLACK_DISTANCE_FLOOR)) ** power
+    floor = SLACK_DISTANCE_FLOOR
+    return slack_weight * (max(d_safe, floor) / np.maximum(distance, floor)) ** power
 
 
 def stop_time(dq: np.ndarray, ddq_max: np.ndarray) -> float:
