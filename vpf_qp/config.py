@@ -174,13 +174,13 @@ class PlannerConfig:
     * ``slack_weight`` -- penalty on the distance-row slack used only when the hard problem is
       infeasible.
     * ``slack_distance_power`` -- >= 0 (2): with the rows relaxed, weigh each row's slack by
-      ``(d_safe / max(d, 5 mm))^p`` for its pair at ``d`` m
+      ``(max(d_safe, 5 mm) / max(d, 5 mm))^p`` for its pair at ``d`` m
       (:func:`vpf_qp.qp.distance_slack_weights`), so that the nearest pairs give way last. 0
       gives every row ``slack_weight``, the planner of the safety suite's full run. 2: on its
       327 arm-closing breaches 58 breaches saved and none new, on 2,000 of its scenarios about
       as many breaches and arrivals as 0; 4 saved more on the default backend, but proxsuite
       and quadprog then failed the check on 5-9 % of the relaxed ticks and braked
-      (docs/safety_results.md). With ``d_safe`` = 0 the weights are relative to 5 mm.
+      (docs/safety_results.md).
 
     Oscillation handling (section 2.3):
 
