@@ -92,7 +92,7 @@ class _Answers:
 def test_solve_checked_brakes_on_an_answer_outside_the_bounds():
     problem = qpsolvers.Problem(np.eye(2), np.zeros(2), lb=-np.ones(2), ub=np.ones(2))
     braked = np.array([0.25, 0.0])
-    resolution = solve_checked(_Answers(np.array([1.5, 0.0])), problem, 1e3, lambda: braked)
+    resolution = solve_checked(_Answers(np.array([1.5, 0.0])), problem, lambda: 1e3, lambda: braked)
     assert resolution.fallback == "brake" and np.array_equal(resolution.dq, braked)
-    inside = solve_checked(_Answers(np.array([1.0 + 0.5 * TOL, 0.0])), problem, 1e3, lambda: braked)
+    inside = solve_checked(_Answers(np.array([1.0 + 0.5 * TOL, 0.0])), problem, lambda: 1e3, lambda: braked)
     assert inside.fallback is None and inside.dq[0] == 1.0  # clipped onto the bound

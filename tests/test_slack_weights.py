@@ -51,7 +51,7 @@ def test_a_heavier_row_gives_way_less(problem, factor):
     backend = solvers.get(solvers.default())
 
     def violations(weights):
-        resolution = solve_checked(backend, problem, weights, lambda: pytest.fail("braked"))
+        resolution = solve_checked(backend, problem, lambda: weights, lambda: pytest.fail("braked"))
         assert resolution.fallback == "distance_slack"
         return np.maximum(problem.G @ resolution.dq - problem.h, 0.0)
 
@@ -67,8 +67,8 @@ def test_two_equal_rows_split_the_violation_until_one_weighs_more():
     problem = qpsolvers.Problem(np.eye(2), np.zeros(2), np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-0.1, -0.1]),
                                 lb=-np.ones(2), ub=np.ones(2))
     backend = solvers.get(solvers.default())
-    equal = solve_checked(backend, problem, 1e4, lambda: pytest.fail("braked")).dq
-    weighted = solve_checked(backend, problem, np.array([1e5, 1e4]), lambda: pytest.fail("braked")).dq
+    equal = solve_checked(backend, problem, lambda: 1e4, lambda: pytest.fail("braked")).dq
+    weighted = solve_checked(backend, problem, lambda: np.array([1e5, 1e4]), lambda: pytest.fail("braked")).dq
     assert equal[0] == pytest.approx(0.0, abs=1e-6)
     assert problem.G[0] @ weighted - problem.h[0] < 0.02  # the first row, nearly met
     assert problem.G[1] @ weighted - problem.h[1] > 0.18

@@ -633,7 +633,7 @@ class Planner:
             if yielding.size:  # the same cost form as the repulsion: (n^T J_p dq - speed)^2
                 terms.append(tasks.repulsion(pairs.rate[yielding], closing[yielding], config.w_yield))
         problem = qp.compose(terms, bounds, rows, workspace)
-        slack_weight = self._slack_weight(rows)
+        slack_weight = functools.partial(self._slack_weight, rows)
         resolution = qp.solve_checked(self.backend, problem, slack_weight, braking)
         held = None
         if person is not None and config.w_ssm_hold > 0.0:
@@ -646,7 +646,7 @@ class Planner:
 
     def _hold_separation(
         self, resolution: qp.Resolution, problem, terms: list, bounds: Bounds, rows: Inequalities,
-        slack_weight: float | np.ndarray, workspace: qp.Workspace, braking, pairs: Pairs, pair_distance: np.ndarray,
+        slack_weight: Callable[[], float | np.ndarray], workspace: qp.Workspace, braking, pairs: Pairs, pair_distance: np.ndarray,
         person: np.ndarray, dt: float,
     ) -> tuple[qp.Resolution, qpsolvers.Problem, np.ndarray | None]:
         """The SSM hold (``w_ssm_hold`` > 0): no arm point may close on a person inside the S_p
@@ -694,7 +694,8 @@ class Planner:
         velocity nearest to ``command`` (nv,) rad/s under the same bounds and rows, solved in
         the same workspace (the first answer is superseded)."""
         problem = qp.compose([tasks.joint_velocity(command, 1.0)], result.bounds, result.rows, self._qp_workspace)
-        resolution = qp.solve_checked(self.backend, problem, self._slack_weight(result.rows), result.braking)
+        slack_weight = functools.partial(self._slack_weight, result.rows)
+        resolution = qp.solve_checked(self.backend, problem, slack_weight, result.braking)
         return dataclasses.replace(result, dq=resolution.dq, resolution=resolution, problem=problem, yielding=None, held=None)
 
     def _escape_plan(self, q, dq, dt, obstacle_set, pairs: Pairs) -> EscapePlan | None:

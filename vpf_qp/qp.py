@@ -169,13 +169,17 @@ def brake(dq_prev: np.ndarray, ddq_max: np.ndarray, dt: float, bounds: Bounds | 
 
 
 def solve_checked(
-    backend, problem: qpsolvers.Problem, slack_weight: float | np.ndarray, braking: Callable[[], np.ndarray]
+    backend,
+    problem: qpsolvers.Problem,
+    slack_weight: Callable[[], float | np.ndarray],
+    braking: Callable[[], np.ndarray],
 ) -> Resolution:
     """Solve with ``backend``, check the answer, relax the distance rows, or brake.
 
-    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``slack_weight`` weighs the relaxed
-    rows' slack (:func:`with_distance_slack`); ``braking()`` gives the command to use when
-    nothing checked is found (see :func:`brake`), computed only then.
+    ``backend`` is a QP backend of :mod:`vpf_qp.solvers`; ``slack_weight()`` gives the weight
+    of the relaxed rows' slack (:func:`with_distance_slack`: one, or one per row) and
+    ``braking()`` the command to use when nothing checked is found (see :func:`brake`), each
+    computed only when it is needed.
     """
     solution = backend.solve(problem, initvals=None, residual=False)
     solve_time = solution.solve_time
@@ -185,7 +189,7 @@ def solve_checked(
             return resolution
     status = solution.status
     if problem.G is not None:
-        relaxed = with_distance_slack(problem, slack_weight)
+        relaxed = with_distance_slack(problem, slack_weight())
         solution = backend.solve(relaxed, initvals=None)
         solve_time += solution.solve_time
         relaxed_residual = violation(relaxed, solution.x)
