@@ -114,13 +114,17 @@ def report(closings: list[Closing], command: str) -> str:
     return "\n".join(lines)
 
 
+def breaches_of(runs: list[safety.Run], method: str, rule: str) -> list[safety.Run]:
+    """The ``method``'s breaches that ``rule`` holds against it (an escape shown), by robot
+    (:data:`safety.ROBOTS` order) and seed."""
+    chosen = [r for r in runs if r.method == method and r.breach and RULES[rule](r)]
+    return sorted(chosen, key=lambda r: (safety.ROBOTS.index(r.robot), r.seed))
+
+
 def tasks_of(runs: list[safety.Run], method: str, rule: str) -> list[tuple[str, int, str, float]]:
-    """The (robot, seed, method, closest approach) of the ``method``'s breaches that ``rule``
-    holds against it (an escape shown) in which the arm closed."""
-    chosen = [r for r in runs if r.method == method and r.breach and RULES[rule](r)
-              and r.arm_approach is not None and r.arm_approach > safety.ARM_STILL]
-    chosen.sort(key=lambda r: (safety.ROBOTS.index(r.robot), r.seed))
-    return [(r.robot, r.seed, r.method, r.min_distance) for r in chosen]
+    """The (robot, seed, method, closest approach) of :func:`breaches_of` in which the arm
+    closed (:func:`safety.arm_closed`)."""
+    return [(r.robot, r.seed, r.method, r.min_distance) for r in breaches_of(runs, method, rule) if safety.arm_closed(r)]
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -16,7 +16,7 @@ candidate saved and the new ones, and the change of the closest approach (median
 
 The second form prints, as ``robot:seed,...`` for ``safety.py --only``, the baseline's breaches
 that its rule holds against the method: all of them (``breaches``) or those in which the arm
-itself closed (``arm_closing``, :func:`arm_closing.tasks_of`).
+itself closed (``arm_closing``, :func:`safety.arm_closed`).
 """
 
 from __future__ import annotations
@@ -79,13 +79,8 @@ def report(pairs: list[tuple[safety.Run, safety.Run]], method: str, rule: str, c
 def selection(runs: list[safety.Run], method: str, rule: str, which: str) -> str:
     """The ``--only`` list of the baseline's ``which`` ("breaches" or "arm_closing") that
     ``rule`` holds against ``method``."""
-    if which == "arm_closing":
-        chosen = [(robot, seed) for robot, seed, _, _ in arm_closing.tasks_of(runs, method, rule)]
-    else:
-        kept = sorted((r for r in runs if r.method == method and r.breach and arm_closing.RULES[rule](r)),
-                      key=lambda r: (safety.ROBOTS.index(r.robot), r.seed))
-        chosen = [(r.robot, r.seed) for r in kept]
-    return ",".join(f"{robot}:{seed}" for robot, seed in chosen)
+    chosen = [r for r in arm_closing.breaches_of(runs, method, rule) if which == "breaches" or safety.arm_closed(r)]
+    return ",".join(f"{r.robot}:{r.seed}" for r in chosen)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -723,6 +723,12 @@ class Record:
 Settings = tuple[tuple[str, float], ...]
 
 
+def arm_closed(run: Run) -> bool:
+    """Whether the arm itself closed on the person below d_safe, faster than ``ARM_STILL``
+    (:attr:`Run.arm_approach`; False for a run never below d_safe or from a file before it)."""
+    return run.arm_approach is not None and run.arm_approach > ARM_STILL
+
+
 def violated_rows(problem, dq: np.ndarray) -> int:
     """How many rows ``G dq <= h`` of ``problem`` the command ``dq`` (nv,) rad/s exceeds by more
     than :data:`vpf_qp.qp.FEASIBILITY_TOLERANCE` m/s (0 for no problem, or one without rows)."""
@@ -971,7 +977,7 @@ def summarise(runs: list[Run]) -> dict:
         "breach_rate_low": low,
         "breach_rate_high": high,
         # None for runs files from before the measure: their breaches cannot be split.
-        "breaches_arm_closing": (sum(r.breach and r.arm_approach > ARM_STILL for r in runs)
+        "breaches_arm_closing": (sum(r.breach and arm_closed(r) for r in runs)
                                  if all(r.arm_approach is not None for r in runs if r.breach) else None),
         "below_d_safe": sum(r.min_distance < PlannerConfig().d_safe for r in runs),
         "ssm_violations": sum(r.ssm_violations > 0 for r in runs),
