@@ -10,7 +10,8 @@ not solve to the planner's check (``vpf_qp.qp.solve_checked``): the step then br
 (``info.fallback == "brake"``). This tool re-runs every ``--every``-th of the QP + SSM breaches
 in which the arm closed (:func:`arm_closing.tasks_of`, the ticks where the rows are relaxed
 most) with each backend and power, and prints per pair the ticks, the relaxed ones, the braked
-ones and the braked share of the two. A backend that is not installed is reported and skipped.
+ones and the braked share of the two. A backend that is not installed is reported, with the reason, and
+skipped; a name the registry does not know is refused.
 """
 
 from __future__ import annotations
@@ -67,9 +68,13 @@ def main(argv: list[str] | None = None) -> None:
     except ValueError as error:
         parser.error(f"--powers {error}")
     asked = [s for s in args.solvers.split(",") if s]
-    missing = [s for s in asked if s not in solvers.available()]
-    if missing:
-        print(f"not installed, skipped: {', '.join(missing)}")
+    unknown = [s for s in asked if s not in solvers.names()]
+    if unknown:
+        parser.error(f"--solvers: unknown {', '.join(unknown)}; known: {', '.join(solvers.names())}")
+    reasons = solvers.missing()
+    missing = [s for s in asked if s in reasons]
+    for name in missing:
+        print(f"not installed, skipped: {name} ({reasons[name]})")
     chosen = arm_closing.tasks_of(safety.merge(args.merge).runs, "qp_ssm", args.rule)[:: args.every]
     tasks = [(robot, seed, solver, power) for solver in asked if solver not in missing for power in powers
              for robot, seed, _, _ in chosen]

@@ -32,7 +32,7 @@ def test_the_report_sums_the_runs_per_backend_and_power():
     assert "| osqp | 4 | 2 | 0 | 0 | 0.00% |" in text
 
 
-def test_a_backend_not_installed_is_reported_and_skipped(tmp_path, monkeypatch, capsys):
+def test_a_backend_not_installed_is_reported_with_its_reason_and_skipped(tmp_path, monkeypatch, capsys):
     chunk = tmp_path / "chunk"
     chunk.mkdir()
     run = safety.Run(robot="ur5", seed=3, kind="fast", method="qp_ssm", survivable=True, min_distance=0.01, collision=False,
@@ -41,9 +41,17 @@ def test_a_backend_not_installed_is_reported_and_skipped(tmp_path, monkeypatch, 
     safety.write_runs(chunk / safety.RUNS_FILE, [run], "abc1234")
     seen = []
     monkeypatch.setattr(slack_backends.sweep, "map_runs", lambda function, tasks, **_: seen.extend(tasks) or [])
-    slack_backends.main(["--merge", str(chunk), "--solvers", "no_such_solver,daqp_native", "--powers", "0,2",
-                         "--executor", "serial"])
-    assert "not installed, skipped: no_such_solver" in capsys.readouterr().out
+    monkeypatch.setattr(slack_backends.solvers, "missing", lambda: {"osqp": "cannot import osqp (ImportError)"})
+    slack_backends.main(["--merge", str(chunk), "--solvers", "osqp,daqp_native", "--powers", "0,2", "--executor", "serial"])
+    assert "not installed, skipped: osqp (cannot import osqp (ImportError))" in capsys.readouterr().out
     assert seen == [("ur5", 3, "daqp_native", 0.0), ("ur5", 3, "daqp_native", 2.0)]
     with pytest.raises(SystemExit):
         slack_backends.main(["--merge", str(chunk), "--powers", "-1"])
+
+
+def test_an_unknown_backend_name_is_refused_with_the_known_ones(tmp_path, capsys):
+    """A typo is not a backend that is "not installed": the run stops before any work."""
+    with pytest.raises(SystemExit):
+        slack_backends.main(["--merge", str(tmp_path), "--solvers", "daqp_nativ", "--executor", "serial"])
+    error = capsys.readouterr().err
+    assert "--solvers: unknown daqp_nativ" in error and "daqp_native" in error
