@@ -1,8 +1,8 @@
 """Did a setting help? A candidate's runs and a baseline's, compared scenario by scenario.
 
     python benchmarks/paired.py --baseline benchmarks/results/full_run_2/seed_* benchmarks/results/full_run_2/bridge_*
-                                --candidate DIR [DIR ...] [--method qp_ssm] [--rule causal|detection]
-    python benchmarks/paired.py --baseline ... --select arm_closing|breaches [--method qp_ssm] [--rule causal]
+                                --candidate DIR [DIR ...] [--method qp_ssm] [--rule causal|detection] [--only ROBOT:SEED,...]
+    python benchmarks/paired.py --baseline ... --select arm_closing|breaches [--method qp_ssm] [--rule causal] [--every N]
 
 The first form pairs each of the candidate's runs (``benchmarks/safety.py --set NAME=VALUE``,
 e.g. over the same seeds) with the baseline's run of the same robot, seed and method, and
@@ -13,10 +13,13 @@ a candidate's run that now breaches would otherwise drop out of the set it is ju
 row gives the collisions, breaches and arrivals of both, the breaches and collisions the
 candidate saved and the new ones, and the change of the closest approach (median, 10th and
 90th percentiles, mm; positive: farther). A candidate run without a baseline run is refused.
+``--only`` keeps the pairs of those scenarios: one runs directory that holds a screen and a
+control set (``safety.py --only`` of both) is then reported one set at a time.
 
 The second form prints, as ``robot:seed,...`` for ``safety.py --only``, the baseline's breaches
 that its rule holds against the method: all of them (``breaches``) or those in which the arm
-itself closed (``arm_closing``, :func:`safety.arm_closed`).
+itself closed (``arm_closing``, :func:`safety.arm_closed`); ``--every N`` keeps every N-th of them
+(robot by robot, seed by seed: a screen that keeps each robot's share).
 """
 
 from __future__ import annotations
@@ -76,11 +79,11 @@ def report(pairs: list[tuple[safety.Run, safety.Run]], method: str, rule: str, c
     return "\n".join(lines)
 
 
-def selection(runs: list[safety.Run], method: str, rule: str, which: str) -> str:
+def selection(runs: list[safety.Run], method: str, rule: str, which: str, every: int = 1) -> str:
     """The ``--only`` list of the baseline's ``which`` ("breaches" or "arm_closing") that
-    ``rule`` holds against ``method``."""
+    ``rule`` holds against ``method``, every ``every``-th of them."""
     chosen = [r for r in arm_closing.breaches_of(runs, method, rule) if which == "breaches" or safety.arm_closed(r)]
-    return ",".join(f"{r.robot}:{r.seed}" for r in chosen)
+    return ",".join(f"{r.robot}:{r.seed}" for r in chosen[::every])
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -92,15 +95,22 @@ def main(argv: list[str] | None = None) -> None:
     action.add_argument("--select", choices=("arm_closing", "breaches"), help="print the baseline's --only list")
     parser.add_argument("--method", default="qp_ssm", choices=list(safety.METHODS))
     parser.add_argument("--rule", default="causal", choices=list(arm_closing.RULES))
+    parser.add_argument("--every", type=int, default=1, help="--select: every N-th of the selection")
+    parser.add_argument("--only", type=safety.parse_only, default=None, metavar="ROBOT:SEED,...",
+                        help="--candidate: report the pairs of these scenarios only")
     args = parser.parse_args(argv)
+    if args.every < 1:
+        parser.error("--every takes an integer >= 1")
     baseline = safety.merge(args.baseline).runs
     if args.select:
-        print(selection(baseline, args.method, args.rule, args.select))
+        print(selection(baseline, args.method, args.rule, args.select, args.every))
         return
     candidate = safety.merge(args.candidate)
+    only = None if args.only is None else set(args.only)
+    runs = candidate.runs if only is None else [r for r in candidate.runs if (r.robot, r.seed) in only]
     command = "python benchmarks/paired.py " + " ".join(argv if argv is not None else sys.argv[1:])
     print(f"Candidate: commit {candidate.commit}, {safety.format_settings(candidate.settings) or 'the defaults'}\n")
-    print(report(pair(baseline, candidate.runs), args.method, args.rule, command))
+    print(report(pair(baseline, runs), args.method, args.rule, command))
 
 
 if __name__ == "__main__":

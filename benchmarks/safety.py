@@ -1387,7 +1387,7 @@ def report(runs: list[Run], robots, methods, command: str, out: Path, commit: st
     return text
 
 
-def _scenarios(text: str) -> list[tuple[str, int]]:
+def parse_only(text: str) -> list[tuple[str, int]]:
     """``--only``: "robot:seed,robot:seed" as [(robot, seed)], each robot one of :data:`ROBOTS`."""
     chosen = []
     for item in filter(None, text.split(",")):
@@ -1406,7 +1406,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--robots", default=",".join(ROBOTS))
     parser.add_argument("--methods", default=",".join(METHODS))
     parser.add_argument("--seed", type=int, default=0, help="first scenario seed of each robot")
-    parser.add_argument("--only", type=_scenarios, default=None, metavar="ROBOT:SEED,...",
+    parser.add_argument("--only", type=parse_only, default=None, metavar="ROBOT:SEED,...",
                         help="run these scenarios only (instead of --per-robot, --robots and --seed)")
     sweep.add_executor_arguments(parser)
     parser.add_argument("--out", type=Path, default=RESULTS, help=f"directory of safety.md, safety.csv and {RUNS_FILE}")

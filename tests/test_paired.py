@@ -79,3 +79,23 @@ def test_the_command_line_reports_the_candidates_settings(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "commit def5678, slack_distance_power=2" in out
     assert "| mico2 | 1 | 0 -> 0 | 1 -> 0 | 0 -> 1 | 1 | 0 |" in out
+
+
+def test_every_keeps_every_nth_of_the_selection(tmp_path, capsys):
+    runs = [_run(seed, **BREACH) for seed in range(7)] + [_run(seed, "ur5", **BREACH) for seed in (1, 2, 3)]
+    base = str(_chunk(tmp_path / "base", runs))
+    paired.main(["--baseline", base, "--select", "breaches", "--every", "3"])
+    assert capsys.readouterr().out.strip() == "mico2:0,mico2:3,mico2:6,ur5:3"
+    with pytest.raises(SystemExit):
+        paired.main(["--baseline", base, "--select", "breaches", "--every", "0"])
+
+
+def test_only_reports_the_pairs_of_the_named_scenarios(tmp_path, capsys):
+    """One candidate directory holding a screen (mico2 0) and a control set (mico2 1, ur5 1):
+    each set is reported on its own."""
+    base = _chunk(tmp_path / "base", [_run(0, **BREACH), _run(1), _run(1, "ur5")])
+    candidate = _chunk(tmp_path / "candidate", [_run(0), _run(1, **BREACH), _run(1, "ur5")])
+    paired.main(["--baseline", str(base), "--candidate", str(candidate), "--only", "mico2:0"])
+    assert "| all | 1 | 0 -> 0 | 1 -> 0 | 0 -> 1 | 1 | 0 |" in capsys.readouterr().out
+    paired.main(["--baseline", str(base), "--candidate", str(candidate), "--only", "mico2:1,ur5:1"])
+    assert "| all | 2 | 0 -> 0 | 0 -> 1 | 2 -> 1 | 0 | 1 |" in capsys.readouterr().out

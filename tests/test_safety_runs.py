@@ -200,10 +200,10 @@ def test_a_file_from_before_the_detection_rule_reads_as_unjudged(tmp_path, runs)
 
 
 def test_only_names_scenarios_as_robot_and_seed():
-    assert safety._scenarios("mico2:3,ur5:17,mico2:3") == [("mico2", 3), ("ur5", 17)]
+    assert safety.parse_only("mico2:3,ur5:17,mico2:3") == [("mico2", 3), ("ur5", 17)]
     for bad in ("kuka:3", "mico2", "mico2:-1", "mico2:x", ","):
         with pytest.raises(argparse.ArgumentTypeError):
-            safety._scenarios(bad)
+            safety.parse_only(bad)
 
 
 def test_the_breach_rate_interval_brackets_the_rate_and_shrinks_with_runs():
