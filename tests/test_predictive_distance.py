@@ -227,3 +227,49 @@ def test_static_obstacles_keep_the_old_reach(robot):
     planner = vpf_qp.Planner(robot)
     step = planner.step(q, q, [vpf_qp.Sphere(p + np.array([0.0, 0.0, 0.45]), 0.05)], DT)
     assert step.info.num_distance_rows == 0
+
+
+def test_retreat_demand_sets_the_ramp_a_row_asks_for_once_the_bound_is_outrun():
+    """2 m/s at 0.25 m cannot be cancelled: with retreat_demand the row asks the retreat to grow
+    by that share of every joint at its limit, while the bound itself (a slower approach that
+    can still be cancelled) keeps counting on retreat_derate."""
+    d, n, J, v = _pair(0.3, 2.0)
+    rate = n[0] @ J[0]
+    best = np.abs(rate) @ DDQ
+    dq_prev = 0.1 * np.sign(rate)
+    full = LinkDistanceLimit(0.05, 0.2, 0.15, ddq_max=DDQ, retreat_derate=0.5, retreat_demand=1.0)
+    assert full.inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h[0] == pytest.approx(-(rate @ dq_prev + best * DT))
+    # The row stays feasible within the acceleration box: every joint at its limit meets it.
+    assert -rate @ (dq_prev + np.sign(rate) * DDQ * DT) <= full.inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h[0] + 1e-12
+    # Where the bound can be met the demand changes nothing.
+    d, n, J, v = _pair(0.6, 0.5)
+    assert full.inequalities(d, n, J, v, dt=DT, dq_prev=np.zeros(6)).h[0] == _limit().inequalities(
+        d, n, J, v, dt=DT, dq_prev=np.zeros(6)).h[0]
+
+
+def test_retreat_demand_defaults_to_the_derate_bit_for_bit():
+    rng = np.random.default_rng(9)
+    explicit = LinkDistanceLimit(0.05, 0.2, 0.15, ddq_max=DDQ, retreat_derate=0.5, retreat_demand=0.5)
+    for _ in range(50):
+        d, n, J, v = _pair(rng.uniform(0.05, 0.8), rng.uniform(-0.5, 2.5), rng)
+        dq_prev = rng.uniform(-0.5, 0.5, size=6)
+        a = _limit().inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h
+        assert np.array_equal(a, explicit.inequalities(d, n, J, v, dt=DT, dq_prev=dq_prev).h)
+    assert PlannerConfig().retreat_demand is None
+
+
+def test_retreat_demand_is_validated():
+    for bad in (0.0, -0.5, 1.5, float("nan"), "1"):
+        with pytest.raises(ConfigError, match="retreat_demand"):
+            PlannerConfig(retreat_demand=bad)
+    assert PlannerConfig(retreat_demand=1.0).retreat_demand == 1.0
+
+
+def test_a_full_retreat_demand_moves_the_arm_away_faster_from_a_sphere_it_cannot_outrun(robot):
+    """The 1.5 m/s approach from 0.6 m: once the bound is outrun, the full demand ramps the
+    link's retreat up faster than the derated one, and the sphere comes less close."""
+    derated = _approach(robot, 0.5, escape_horizon=0.0)
+    full = _approach(robot, 0.5, escape_horizon=0.0, retreat_demand=1.0)
+    assert all(f[1] > 1.03 * d[1] for f, d in zip(full[10:26], derated[10:26]))
+    # Neither keeps d_safe against a sphere this fast, but the full demand is 5 cm better at the closest.
+    assert min(gap for gap, *_ in full) > min(gap for gap, *_ in derated) + 0.05

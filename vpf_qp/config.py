@@ -91,6 +91,13 @@ class PlannerConfig:
       before ``d_influence``. 0.5: the best case has every joint at its limit for that one
       point, while other rows, the velocity limits and the Jacobian turning during the retreat
       take part of it. 0 turns the bound off (the damper alone, as before).
+    * ``retreat_demand`` -- share (0, 1] of the same best-case retreat acceleration that a pair's
+      row asks the retreat to gain per second once the approach is too fast for the bound to be
+      met (the person faster than the arm): the retreat rate must grow by ``demand x best x dt``
+      a step. None (the default): ``retreat_derate``, the acceleration the bound counted on. 1.0
+      asks for every joint at its limit for that point in such an emergency, while the bound
+      still starts the retreat from the derated share; screened in docs/safety_results.md
+      ("Knobs screened on the detection-rule breaches"), not the default yet.
     * ``retreat_min_acceleration`` -- (m/s^2) a pair whose derated retreat acceleration is
       below this gets no braking-distance bound (the damper alone): a point near the base that
       hardly moves. 0.1: such a point gains under 1 cm of retreat (a_r T^2 / 2) in the 0.4 s a
@@ -248,6 +255,7 @@ class PlannerConfig:
     damper_gain: float = 0.15
     ddq_max: float | tuple[float, ...] = 2.0
     retreat_derate: float = 0.5
+    retreat_demand: float | None = None
     retreat_min_acceleration: float = 0.1
     predictive_reach: float = 0.8
     position_limit_gain: float = 0.5
@@ -313,6 +321,13 @@ class PlannerConfig:
             not _is_number(self.time_budget) or not math.isfinite(self.time_budget) or self.time_budget <= 0
         ):
             raise ConfigError(f"PlannerConfig.time_budget: expected None or a finite number > 0 (s), got {self.time_budget!r}")
+        if self.retreat_demand is not None and (
+            not _is_number(self.retreat_demand) or not 0.0 < self.retreat_demand <= 1.0
+        ):
+            raise ConfigError(
+                f"PlannerConfig.retreat_demand: expected None or a number in (0, 1] (a share of the retreat acceleration), "
+                f"got {self.retreat_demand!r}"
+            )
         checks = [
             (self.d_s < self.d_f, f"d_s ({self.d_s}) must be smaller than d_f ({self.d_f})"),
             (self.d_1 < self.d_max, f"d_1 ({self.d_1}) must be smaller than d_max ({self.d_max})"),

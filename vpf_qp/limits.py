@@ -176,9 +176,11 @@ class LinkDistanceLimit:
     is reached. Where both bounds apply the tighter one holds.
 
     The braking bound can ask for more than the joints give (a person faster than the arm).
-    Given the previous command ``dq_prev`` its demand is then capped at the retreat it assumes:
-    the retreat rate must grow by ``a_r dt`` a step (the derated share of the best one-step
-    increase), up to the fastest retreat ``sum_j |n^T J_j| dq_max_j`` (with ``dq_max`` given). The
+    Given the previous command ``dq_prev`` its demand is then capped at a retreat that
+    accelerates: the retreat rate must grow by ``a_d dt`` a step, ``a_d`` the share
+    ``retreat_demand`` of the best one-step increase (by default ``retreat_derate``'s, the
+    acceleration the bound assumed), up to the fastest retreat ``sum_j |n^T J_j| dq_max_j``
+    (with ``dq_max`` given). The
     row stays feasible on its own and asks for the retreat the bound was built on, instead of
     making the whole QP fall back to the distance slack every step (rows that conflict still do).
 
@@ -199,6 +201,7 @@ class LinkDistanceLimit:
         retreat_derate: float = 0.0,
         dq_max: np.ndarray | None = None,
         min_acceleration: float = 0.0,
+        retreat_demand: float | None = None,
     ) -> None:
         self.d_safe = float(d_safe)
         self.d_influence = float(d_influence)
@@ -207,6 +210,7 @@ class LinkDistanceLimit:
         self.retreat_derate = float(retreat_derate)
         self.dq_max = None if dq_max is None else np.asarray(dq_max, dtype=float)
         self.min_acceleration = float(min_acceleration)
+        self.retreat_demand = self.retreat_derate if retreat_demand is None else float(retreat_demand)
 
     @property
     def predictive(self) -> bool:
@@ -281,7 +285,10 @@ class LinkDistanceLimit:
         braking = allowed - approach
         if dq_prev is not None:
             rate_prev = rate @ dq_prev
-            floor = rate_prev + a_r * dt
+            a_d = a_r  # the default demand: a_r itself, so the default keeps its bits
+            if self.retreat_demand != self.retreat_derate:
+                a_d = retreat_acceleration(rate, self.ddq_max, self.retreat_demand)
+            floor = rate_prev + a_d * dt
             if self.dq_max is not None:
                 floor = np.minimum(floor, np.abs(rate) @ self.dq_max)
             braking = np.maximum(braking, -floor)

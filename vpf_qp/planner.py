@@ -292,7 +292,7 @@ class Planner:
         self.distance_limit = LinkDistanceLimit(
             self.config.d_safe, self.config.d_influence, self.config.damper_gain,
             ddq_max=self.ddq_max, retreat_derate=self.config.retreat_derate, dq_max=robot.dq_max,
-            min_acceleration=self.config.retreat_min_acceleration,
+            min_acceleration=self.config.retreat_min_acceleration, retreat_demand=self.config.retreat_demand,
         )
         self._reach = _reach_bound(robot)
         self._base = np.asarray(robot.model.jointPlacements[1].translation, dtype=float).copy()
