@@ -96,8 +96,9 @@ class PlannerConfig:
       met (the person faster than the arm): the retreat rate must grow by ``demand x best x dt``
       a step. None (the default): ``retreat_derate``, the acceleration the bound counted on. 1.0
       asks for every joint at its limit for that point in such an emergency, while the bound
-      still starts the retreat from the derated share; screened in docs/safety_results.md
-      ("Knobs screened on the detection-rule breaches"), not the default yet.
+      still starts the retreat from the derated share. Not the default: on 2,000 random
+      scenarios it saved 10 breaches and made 3, and cost 4 % of the arrivals
+      (docs/safety_results.md, "Knobs screened on the detection-rule breaches").
     * ``retreat_min_acceleration`` -- (m/s^2) a pair whose derated retreat acceleration is
       below this gets no braking-distance bound (the damper alone): a point near the base that
       hardly moves. 0.1: such a point gains under 1 cm of retreat (a_r T^2 / 2) in the 0.4 s a
