@@ -10,8 +10,8 @@ not solve to the planner's check (``vpf_qp.qp.solve_checked``): the step then br
 (``info.fallback == "brake"``). This tool re-runs every ``--every``-th of the QP + SSM breaches
 in which the arm closed (:func:`arm_closing.tasks_of`, the ticks where the rows are relaxed
 most) with each backend and power, and prints per pair the ticks, the relaxed ones, the braked
-ones and the braked share of the two. A backend that is not installed is reported, with the reason, and
-skipped; a name the registry does not know is refused.
+ones and the braked share of the two. A backend that is not installed is reported, with the
+reason, and skipped; a name the registry does not know is refused.
 """
 
 from __future__ import annotations

@@ -180,9 +180,9 @@ class LinkDistanceLimit:
     accelerates: the retreat rate must grow by ``a_d dt`` a step, ``a_d`` the share
     ``retreat_demand`` of the best one-step increase (by default ``retreat_derate``'s, the
     acceleration the bound assumed), up to the fastest retreat ``sum_j |n^T J_j| dq_max_j``
-    (with ``dq_max`` given). The
-    row stays feasible on its own and asks for the retreat the bound was built on, instead of
-    making the whole QP fall back to the distance slack every step (rows that conflict still do).
+    (with ``dq_max`` given). The row stays feasible on its own (at most every joint at its
+    limit meets it) and asks for a retreat the joints can give, instead of making the whole QP
+    fall back to the distance slack every step (rows that conflict still do).
 
     A point that can hardly be moved away (near the base: ``a_r`` below ``min_acceleration``,
     m/s^2) gets no braking bound: its bound would ask every joint to swing the rest of the arm
