@@ -279,16 +279,14 @@ class LinkDistanceLimit:
         damper = self.gain * (distance - self.d_safe) / (self.d_influence - self.d_safe) - approach
         if not (self.predictive and dt is not None):
             return near, damper
-        a_r = retreat_acceleration(rate, self.ddq_max, self.retreat_derate)
+        best = retreat_acceleration(rate, self.ddq_max, 1.0)  # every joint at its limit for the pair's point
+        a_r = self.retreat_derate * best
         allowed = braking_speed(distance - self.d_safe, a_r, dt)
         can_brake = a_r >= self.min_acceleration
         braking = allowed - approach
         if dq_prev is not None:
             rate_prev = rate @ dq_prev
-            a_d = a_r  # the default demand: a_r itself, so the default keeps its bits
-            if self.retreat_demand != self.retreat_derate:
-                a_d = retreat_acceleration(rate, self.ddq_max, self.retreat_demand)
-            floor = rate_prev + a_d * dt
+            floor = rate_prev + self.retreat_demand * best * dt
             if self.dq_max is not None:
                 floor = np.minimum(floor, np.abs(rate) @ self.dq_max)
             braking = np.maximum(braking, -floor)
