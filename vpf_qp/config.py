@@ -120,7 +120,11 @@ class PlannerConfig:
       the first centimetres per second of approach keeps the arm's retreat speed near the
       hand's while the hand is still far. 1.0: as strong as the repulsion. It also acts on the
       tracker's velocity noise on a person standing near the arm (0.1-0.5 m/s), which pushes
-      the arm away and costs arrivals (docs/safety_results.md). QP backends only.
+      the arm away and costs arrivals (docs/safety_results.md). A larger weight is a larger
+      margin: on 2,000 random scenarios 2 and 3 each took 9 of 68 breaches off and cost 7.5 %
+      and 11 % of the arrivals. A weight that grows with the closing speed or the time to
+      ``d_safe`` saved 2-4 of 224 screened breaches: a reach's tracked speed grows too late
+      (docs/safety_results.md, "The yield margin"). QP backends only.
     * ``yield_horizon`` -- s: the yield term acts only on approaches that would bring a pair to
       ``d_safe`` within this time at the obstacle's present closing speed
       (``d - d_safe < yield_horizon * n^T v_obs``). Without it the arm gave way to every slow
