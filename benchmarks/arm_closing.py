@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> None:
     merged = safety.merge(args.merge)
     try:
         # The runs' own settings first, so that --set overrides them.
-        settings = safety.parse_settings([*filter(None, safety.format_settings(merged.settings).split(";")), *args.settings])
+        settings = safety.parse_settings([*safety.settings_items(merged.settings), *args.settings])
     except ValueError as error:
         parser.error(f"--set {error}")
     tasks = [(*task, settings) for task in tasks_of(merged.runs, args.method, args.rule)]

@@ -1115,15 +1115,20 @@ _OPTIONAL = {f.name for f in dataclasses.fields(Run) if f.default is None}
 PROVENANCE = ("commit", "settings")
 
 
+def settings_items(settings: Settings) -> list[str]:
+    """``settings`` as ``NAME=VALUE`` strings, the form :func:`parse_settings` reads."""
+    return [f"{name}={value!r}" for name, value in settings]
+
+
 def format_settings(settings: Settings) -> str:
     """``settings`` as ``name=value;name=value`` (the runs file's column; "" for none)."""
-    return ";".join(f"{name}={value!r}" for name, value in settings)
+    return ";".join(settings_items(settings))
 
 
 def parse_settings(items: typing.Iterable[str]) -> Settings:
-    """``NAME=VALUE`` strings (``--set``, or :func:`format_settings` split at ``;``) as sorted
-    :data:`Settings`; ValueError unless each names a numeric PlannerConfig setting (an integer
-    one takes an integer) that accepts the value."""
+    """``NAME=VALUE`` strings (``--set``, :func:`settings_items`, or a runs file's column split
+    at ``;``) as sorted :data:`Settings`; ValueError unless each names a numeric PlannerConfig
+    setting (an integer one takes an integer) that accepts the value."""
     kinds = {f.name: f.type for f in dataclasses.fields(PlannerConfig) if f.type.startswith(("float", "int"))}
     settings = {}
     for item in items:
