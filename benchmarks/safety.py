@@ -280,6 +280,47 @@ def free_reach_time(robot, scenario) -> float:
     return float(trajectory.t[-1]) if trajectory.stop_reason == "goal" else FREE_REACH_MAX
 
 
+def draw_away(rng: np.random.Generator, path: PathFrame, along: float, side: float) -> np.ndarray:
+    """Where a person who leaves goes (m, world): farther from the path than the start, out of
+    SSM's 0.5 m."""
+    return path.to_world([along, side * rng.uniform(1.0, 1.4), rng.uniform(-0.1, 0.15)])
+
+
+def draw_hand(rng: np.random.Generator, kind: str, robot, path: PathFrame, A: np.ndarray, B: np.ndarray, along: float,
+              side: float, start: np.ndarray, away: np.ndarray, t0: float) -> tuple[MinJerkPath, float]:
+    """The hand's motion of a ``kind`` from ``start`` (m, world), set off at ``t0`` (s), and the
+    end of its approach (s): the draw of :func:`draw_case`, which the alternatives of
+    ``benchmarks/robust.py`` share. ``path`` is the end effector's path, ``along`` (m) and
+    ``side`` (+-1) the start's place beside it, ``away`` where a person who leaves goes, ``A``,
+    ``B`` the arm's capsule axes at its start pose (a lunge aims at the shoulder links')."""
+    if kind == "retreating":
+        waypoints, peaks, holds = [start, away], [rng.uniform(0.3, 1.5)], []
+    else:
+        if kind == "lunge":  # at the shoulder links' axis, which cannot get out of the way
+            k = int(rng.choice(np.flatnonzero(robot.capsule_link < 2)))
+            target = A[k] + rng.uniform(0.2, 1.0) * (B[k] - A[k])
+            peak = rng.uniform(1.5, 2.0)
+        elif kind == "stopping":
+            target = path.to_world([along + rng.uniform(-0.05, 0.05), side * rng.uniform(0.2, 0.4), rng.uniform(-0.08, 0.08)])
+            peak = rng.uniform(0.3, 2.0)
+        else:
+            target = path.to_world([along + rng.uniform(-0.05, 0.05), side * rng.uniform(-0.1, 0.15), rng.uniform(-0.08, 0.08)])
+            peak = rng.uniform(1.2, 2.0) if kind == "fast" else rng.uniform(0.1, 0.5)
+        if kind == "stopping":
+            waypoints, peaks, holds = [start, target], [peak], []
+        else:
+            back = rng.uniform(0.1, 0.5) if kind == "slow" else rng.uniform(0.5, 1.5)
+            waypoints, peaks, holds = [start, target, target, away], [peak, None, back], [rng.uniform(0.2, 1.0)]
+    times, t = [t0], t0
+    for i, peak in enumerate(peaks):
+        t += holds[0] if peak is None else _segment_time(waypoints[i], waypoints[i + 1], peak)
+        times.append(t)
+    hand = MinJerkPath(np.array([0.0, *times]), np.array([waypoints[0], *waypoints]))
+    # The approach is over when the hold ends (the reach kinds) or the last move does.
+    approach_end = times[2] if holds else times[-1]
+    return hand, approach_end
+
+
 def draw_case(robot, seed: int, *, short: bool = False) -> Case:
     """The scenario of ``seed`` for ``robot`` (see the module doc). The person starts moving
     within ``ONSET_MAX``; ``short``: the run ends 1 s after the approach (the end of the hold,
@@ -301,35 +342,10 @@ def draw_case(robot, seed: int, *, short: bool = False) -> Case:
         along = rng.uniform(0.2, 0.9) * path.length
         lateral0 = rng.uniform(0.3, 0.45) if kind == "retreating" else rng.uniform(0.6, 1.0)
         start = path.to_world([along, side * lateral0, rng.uniform(-0.1, 0.15)])
-        # Where a person who leaves goes: farther than the start, out of SSM's 0.5 m.
-        away = path.to_world([along, side * rng.uniform(1.0, 1.4), rng.uniform(-0.1, 0.15)])
+        away = draw_away(rng, path, along, side)
         # The reach starts while the arm is still near its start pose (survivability rule).
         t0 = rng.uniform(0.0, ONSET_MAX)
-        if kind == "retreating":
-            waypoints, peaks, holds = [start, away], [rng.uniform(0.3, 1.5)], []
-        else:
-            if kind == "lunge":  # at the shoulder links' axis, which cannot get out of the way
-                k = int(rng.choice(np.flatnonzero(robot.capsule_link < 2)))
-                target = A[k] + rng.uniform(0.2, 1.0) * (B[k] - A[k])
-                peak = rng.uniform(1.5, 2.0)
-            elif kind == "stopping":
-                target = path.to_world([along + rng.uniform(-0.05, 0.05), side * rng.uniform(0.2, 0.4), rng.uniform(-0.08, 0.08)])
-                peak = rng.uniform(0.3, 2.0)
-            else:
-                target = path.to_world([along + rng.uniform(-0.05, 0.05), side * rng.uniform(-0.1, 0.15), rng.uniform(-0.08, 0.08)])
-                peak = rng.uniform(1.2, 2.0) if kind == "fast" else rng.uniform(0.1, 0.5)
-            if kind == "stopping":
-                waypoints, peaks, holds = [start, target], [peak], []
-            else:
-                back = rng.uniform(0.1, 0.5) if kind == "slow" else rng.uniform(0.5, 1.5)
-                waypoints, peaks, holds = [start, target, target, away], [peak, None, back], [rng.uniform(0.2, 1.0)]
-        times, t = [t0], t0
-        for i, peak in enumerate(peaks):
-            t += holds[0] if peak is None else _segment_time(waypoints[i], waypoints[i + 1], peak)
-            times.append(t)
-        hand = MinJerkPath(np.array([0.0, *times]), np.array([waypoints[0], *waypoints]))
-        # The approach is over when the hold ends (the reach kinds) or the last move does.
-        approach_end = times[2] if holds else times[-1]
+        hand, approach_end = draw_hand(rng, kind, robot, path, A, B, along, side, start, away, t0)
         offsets = {"shoulder": [-0.05, side * 0.5, 0.25], "elbow": [0.0, side * 0.3, -0.05], "wrist": [0.0, side * 0.08, 0.0]}
         trajectories: dict[str, Callable[[float], np.ndarray]] = {"hand": hand}
         for name, offset in offsets.items():
