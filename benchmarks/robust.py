@@ -14,20 +14,22 @@ For each run it re-runs the run with its states recorded and, at the detection t
   wrist, elbow and shoulder follow the hand's displacement, so they agree too. Nothing the
   sensor showed until then tells these from the truth; the test against the true positions
   rather than the noisy frames keeps fewer of them than a controller could rule out, so it errs
-  towards holding the breach against the controller. At most :data:`ALTERNATIVES` are kept,
-  drawn at random from those that agree.
+  towards holding the breach against the controller. At most :data:`ALTERNATIVES` are kept
+  (``--alternatives``), drawn at random from those that agree.
 * **robust escape**: :func:`safety.find_escape` (the same family, search and check) against the
   true motion and the alternatives at once, :class:`Hypotheses`: one command sequence, fixed at
   the detection, that keeps d_safe from every one of them at every tick.
 
-A run with a robust escape was survivable by a controller that commits at the detection to a
-retreat without knowing the destination: a failure a better causal controller could remove. A
-run with none is not proven lost: a controller that learns on the way (the hypotheses part
-within a tenth of a second) can do better than one fixed sequence, and the search may miss one.
-The same question asked of runs that kept ``d_safe`` (``--kept-within``) says how strict it is.
+A run none of whose draws agree (a narrow kind, such as a lunge at one capsule) is reported
+apart. A run with a robust escape was survivable by a controller that commits at the detection
+to a retreat without knowing the destination: a failure a better causal controller could
+remove. A run with none is not proven lost: a controller that learns on the way, as the
+motions part, can do better than one fixed sequence, and the search may miss one. The same
+question asked of runs that kept ``d_safe`` (``--kept-within``) says how strict it is.
 
     python benchmarks/robust.py --merge benchmarks/results/knob_screen/default [--only ROBOT:SEED,...]
-                                [--kept-within 0.1] [--method qp_ssm] [--executor dask --workers 2]
+                                [--kept-within 0.1] [--alternatives 12] [--method qp_ssm]
+                                [--executor dask --workers 2]
 
 prints one row per run, then the split per robot and per kind, and writes them as
 ``robust.md`` to ``--out`` when given. The runs are re-run at the checked-out commit with their
@@ -53,12 +55,16 @@ from vpf_qp.config import PlannerConfig  # noqa: E402
 from vpf_qp.geometry import ObstacleSet  # noqa: E402
 from vpf_qp.scenarios import PathFrame  # noqa: E402
 
-#: Continuations drawn per run; most disagree with what the sensor showed and are dropped.
+#: Continuations drawn per batch; most disagree with what the sensor showed and are dropped.
+#: Batches are drawn until :data:`ALTERNATIVES` agree or :data:`BATCHES` have been drawn: a lunge
+#: aims at one or two capsules, so few of its draws agree.
 CANDIDATES = 4000
+BATCHES = 5
 #: The most alternatives the robust escape must keep d_safe from, besides the true motion.
 ALTERNATIVES = 12
 #: How far (noise deviations) an alternative's hand may be from the true one up to the
-#: detection: 1.5 sigma is within one frame's noise in each coordinate.
+#: detection: 1.5 sigma as a distance is less than the mean length of one frame's 3-D noise
+#: (1.6 sigma).
 CONSISTENT = 1.5
 #: Onsets (s) of the alternatives about the true onset: a hand that set off earlier on a slower
 #: reach, or later on a faster one, can have moved as far by the detection.
@@ -93,9 +99,10 @@ class Hypotheses:
         return union
 
 
-def alternatives(robot, case: safety.Case, detected: float, rng: np.random.Generator) -> tuple[list[safety.Case], int]:
-    """Up to :data:`ALTERNATIVES` continuations of ``case``'s person that agree with its true
-    hand until ``detected`` (s), as cases, and how many of the :data:`CANDIDATES` agreed."""
+def alternatives(robot, case: safety.Case, detected: float, rng: np.random.Generator, most: int = ALTERNATIVES
+                 ) -> tuple[list[safety.Case], int]:
+    """Up to ``most`` continuations of ``case``'s person that agree with its true
+    hand until ``detected`` (s), as cases, and how many of those drawn agreed."""
     hand = case.trajectories["hand"]
     start = hand.points[0]
     path = PathFrame.between(robot.ee_position(case.q_start), robot.ee_position(case.q_goal))
@@ -107,14 +114,17 @@ def alternatives(robot, case: safety.Case, detected: float, rng: np.random.Gener
     truth = np.stack([hand(t) for t in times])
     tolerance = CONSISTENT * case.noise
     agreeing = []
-    for _ in range(CANDIDATES):
-        kind = str(rng.choice(safety.KINDS, p=safety.KIND_WEIGHTS))
-        t0 = max(case.onset + rng.uniform(*ONSET_SPREAD), safety.DT)  # after the path's start at 0
-        away = safety.draw_away(rng, path, along, side)
-        other, _ = safety.draw_hand(rng, kind, robot, path, A, B, along, side, start, away, t0)
-        if max(np.linalg.norm(other(t) - p) for t, p in zip(times, truth)) <= tolerance:
-            agreeing.append((kind, other))
-    chosen = rng.choice(len(agreeing), min(ALTERNATIVES, len(agreeing)), replace=False) if agreeing else []
+    for batch in range(BATCHES):
+        if batch and len(agreeing) >= most:
+            break
+        for _ in range(CANDIDATES):
+            kind = str(rng.choice(safety.KINDS, p=safety.KIND_WEIGHTS))
+            t0 = max(case.onset + rng.uniform(*ONSET_SPREAD), safety.DT)  # after the path's start at 0
+            away = safety.draw_away(rng, path, along, side)
+            other = safety.draw_hand(rng, kind, robot, path, A, B, along, side, start, away, t0)[0]
+            if max(np.linalg.norm(other(t) - p) for t, p in zip(times, truth)) <= tolerance:
+                agreeing.append((kind, other))
+    chosen = rng.choice(len(agreeing), min(most, len(agreeing)), replace=False) if agreeing else []
     cases = []
     for i in chosen:
         kind, other = agreeing[i]
@@ -129,7 +139,8 @@ def alternatives(robot, case: safety.Case, detected: float, rng: np.random.Gener
 class Verdict:
     """One re-run at its detection tick: ``escape`` against the true motion (the suite's
     ``detected_escape`` search), ``robust`` against it and ``alternatives`` more at once, of
-    ``agreeing`` continuations that agreed; the closest approach (m) in the re-run and the file."""
+    ``agreeing`` continuations that agreed (``robust`` None: none did, so the question is the
+    plain one); the closest approach (m) in the re-run and the file."""
 
     robot: str
     seed: int
@@ -138,16 +149,16 @@ class Verdict:
     agreeing: int
     alternatives: int
     escape: bool
-    robust: bool
+    robust: bool | None
     min_distance: float
     recorded_distance: float
 
 
 def analyse(task: tuple) -> Verdict:
-    """Re-run (robot, seed, method, closest approach in the runs file (m), settings) with its
-    states recorded; its :class:`Verdict` (no escape of either kind when the detection comes
-    after the run's end)."""
-    name, seed, method, recorded, settings = task
+    """Re-run (robot, seed, method, closest approach in the runs file (m), settings, the most
+    alternatives) with its states recorded; its :class:`Verdict` (no escape of either kind when
+    the detection comes after the run's end)."""
+    name, seed, method, recorded, settings, most = task
     robot = safety.worker_robot(name)
     case = safety.draw_case(robot, seed)
     frames = case.stream().frames(0.0, case.duration)
@@ -164,18 +175,23 @@ def analyse(task: tuple) -> Verdict:
         last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
         d_safe = PlannerConfig().d_safe
         escape = safety.find_escape(robot, case, q, dq, tick, last_tick, d_safe) is not None
-        others, agreeing = alternatives(robot, case, detected, np.random.default_rng([seed, tick, 4241]))
-        robust = escape and safety.find_escape(robot, Hypotheses((case, *others)), q, dq, tick, last_tick, d_safe) is not None
+        others, agreeing = alternatives(robot, case, detected, np.random.default_rng([seed, tick, 4241]), most)
+        if others:
+            robust = escape and safety.find_escape(robot, Hypotheses((case, *others)), q, dq, tick, last_tick, d_safe) is not None
+        else:
+            robust = None
     return Verdict(robot=name, seed=seed, kind=case.kind, detected=detected, agreeing=agreeing, alternatives=len(others),
                    escape=escape, robust=robust, min_distance=run.min_distance, recorded_distance=recorded)
 
 
 def _split(verdicts: list[Verdict], key) -> list[str]:
-    """Table rows per value of ``key`` (and all): runs, escapes, robust escapes."""
+    """Table rows per value of ``key`` (and all): runs, escapes, robust escapes, runs without
+    an alternative."""
     rows = []
     for group in [*dict.fromkeys(key(v) for v in verdicts), "all"]:
         chosen = [v for v in verdicts if group in (key(v), "all")]
-        rows.append(f"| {group} | {len(chosen)} | {sum(v.escape for v in chosen)} | {sum(v.robust for v in chosen)} |")
+        rows.append(f"| {group} | {len(chosen)} | {sum(v.escape for v in chosen)} | {sum(v.robust is True for v in chosen)} | "
+                    f"{sum(v.robust is None for v in chosen)} |")
     return rows
 
 
@@ -189,12 +205,14 @@ def report(verdicts: list[Verdict], command: str) -> str:
         + (", ".join(f"{v.robot} {v.seed}" for v in changed) if changed else "none"), "",
     ]
     for title, key in (("robot", lambda v: v.robot), ("kind", lambda v: v.kind)):
-        lines += [f"| {title} | runs | escape from the detection | robust escape |", "|---|---|---|---|", *_split(verdicts, key), ""]
+        lines += [f"| {title} | runs | escape from the detection | robust escape | no alternative agreed |", "|---|---|---|---|---|",
+                  *_split(verdicts, key), ""]
     lines += ["| robot | seed | kind | detected (s) | agreeing | alternatives | escape | robust | min dist (m) |",
               "|---|---|---|---|---|---|---|---|---|"]
     for v in verdicts:
         lines.append(f"| {v.robot} | {v.seed} | {v.kind} | {v.detected:.2f} | {v.agreeing} | {v.alternatives} | "
-                     f"{'yes' if v.escape else 'no'} | {'yes' if v.robust else 'no'} | {v.min_distance:.3f} |")
+                     f"{'yes' if v.escape else 'no'} | {'-' if v.robust is None else 'yes' if v.robust else 'no'} | "
+                     f"{v.min_distance:.3f} |")
     return "\n".join(lines) + "\n"
 
 
@@ -208,9 +226,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--kept-within", type=float, default=None, metavar="METRES",
                         help="instead of the breaches the detection rule holds, the runs that kept d_safe and came "
                              "within this distance of the person: how strict the question is")
+    parser.add_argument("--alternatives", type=int, default=ALTERNATIVES, metavar="N",
+                        help=f"the most alternatives the robust escape keeps d_safe from (default {ALTERNATIVES})")
     parser.add_argument("--out", type=Path, default=None, help="directory to write robust.md to")
     sweep.add_executor_arguments(parser)
     args = parser.parse_args(argv)
+    if args.alternatives < 0:
+        parser.error("--alternatives: expected a count >= 0")
     merged = safety.merge(args.merge)
     d_safe = PlannerConfig().d_safe
     if args.kept_within is None:
@@ -218,7 +240,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         chosen = [r for r in merged.runs if r.min_distance >= d_safe and r.min_distance < args.kept_within]
     only = None if args.only is None else set(args.only)
-    tasks = [(r.robot, r.seed, r.method, r.min_distance, merged.settings) for r in chosen
+    tasks = [(r.robot, r.seed, r.method, r.min_distance, merged.settings, args.alternatives) for r in chosen
              if r.method == args.method and (only is None or (r.robot, r.seed) in only)]
     tasks.sort(key=lambda task: (safety.ROBOTS.index(task[0]), task[1]))
     verdicts = sweep.map_runs(analyse, tasks, **sweep.executor_options(args), label="robust escape")

@@ -71,8 +71,18 @@ def test_the_verdict_is_asked_of_the_run_s_own_state_at_the_detection():
     robot = load_robot("panda")
     case = safety.draw_case(robot, 258)
     run = safety.run_case(robot, safety.worker_planner("panda", "qp_ssm", settings), case, "qp_ssm")
-    verdict = robust.analyse(("panda", 258, "qp_ssm", run.min_distance, settings))
+    verdict = robust.analyse(("panda", 258, "qp_ssm", run.min_distance, settings, robust.ALTERNATIVES))
     assert verdict.min_distance == run.min_distance < PlannerConfig().d_safe
     assert verdict.escape is run.detected_escape is True
     assert verdict.alternatives == min(robust.ALTERNATIVES, verdict.agreeing) > 0
     assert verdict.detected == safety.detected_at(case)
+
+
+def test_the_report_counts_a_run_without_an_agreeing_alternative_apart():
+    def verdict(seed, robust_):
+        return robust.Verdict(robot="ur5", seed=seed, kind="lunge", detected=1.0, agreeing=0 if robust_ is None else 5,
+                              alternatives=0 if robust_ is None else 5, escape=True, robust=robust_,
+                              min_distance=0.01, recorded_distance=0.01)
+    text = robust.report([verdict(1, True), verdict(2, False), verdict(3, None)], "python benchmarks/robust.py")
+    assert "| ur5 | 3 | 3 | 1 | 1 |" in text and "| all | 3 | 3 | 1 | 1 |" in text
+    assert "| ur5 | 3 | lunge | 1.00 | 0 | 0 | yes | - | 0.010 |" in text
