@@ -20,15 +20,17 @@ For each run it re-runs the run with its states recorded and, at the detection t
   true motion and the alternatives at once, :class:`Hypotheses`: one command sequence, fixed at
   the detection, that keeps d_safe from every one of them at every tick.
 
-A run none of whose draws agree (a narrow kind, such as a lunge at one capsule) is reported
+A run none of whose draws agree (a narrow kind: a lunge, at the shoulder links) is reported
 apart. A run with a robust escape was survivable by a controller that commits at the detection
 to a retreat without knowing the destination: a failure a better causal controller could
 remove. A run with none is not proven lost: a controller that learns on the way, as the
 motions part, can do better than one fixed sequence, and the search may miss one. The same
-question asked of runs that kept ``d_safe`` (``--kept-within``) says how strict it is.
+question asked of runs that kept ``d_safe`` (``--kept-within``) says how strict it is, and
+``--sigmas`` asks it of a detector with another threshold (a later detection: more of the motion
+seen, less time left).
 
     python benchmarks/robust.py --merge benchmarks/results/knob_screen/default [--only ROBOT:SEED,...]
-                                [--kept-within 0.1] [--alternatives 12] [--method qp_ssm]
+                                [--kept-within 0.1] [--alternatives 12] [--sigmas 4] [--method qp_ssm]
                                 [--executor dask --workers 2]
 
 prints one row per run, then the split per robot and per kind, and writes them as
@@ -57,7 +59,7 @@ from vpf_qp.scenarios import PathFrame  # noqa: E402
 
 #: Continuations drawn per batch; most disagree with what the sensor showed and are dropped.
 #: Batches are drawn until :data:`ALTERNATIVES` agree or :data:`BATCHES` have been drawn: a lunge
-#: aims at one or two capsules, so few of its draws agree.
+#: aims at the shoulder links only, so few of its draws agree.
 CANDIDATES = 4000
 BATCHES = 5
 #: The most alternatives the robust escape must keep d_safe from, besides the true motion.
@@ -156,16 +158,16 @@ class Verdict:
 
 def analyse(task: tuple) -> Verdict:
     """Re-run (robot, seed, method, closest approach in the runs file (m), settings, the most
-    alternatives) with its states recorded; its :class:`Verdict` (no escape of either kind when
-    the detection comes after the run's end)."""
-    name, seed, method, recorded, settings, most = task
+    alternatives, the detector's threshold in noise sigmas) with its states recorded; its
+    :class:`Verdict` (no escape of either kind when the detection comes after the run's end)."""
+    name, seed, method, recorded, settings, most, sigmas = task
     robot = safety.worker_robot(name)
     case = safety.draw_case(robot, seed)
     frames = case.stream().frames(0.0, case.duration)
     record = safety.Record()
     run = safety.run_case(robot, safety.worker_planner(name, method, settings), case, method, frames=frames,
                           record=record, judge="none")
-    detected = safety.detected_at(case, frames)
+    detected = safety.detected_at(case, frames, sigmas)
     # The first tick at or after the detection, as run_case takes the detection rule's state.
     tick = next((k for k in range(len(record.state)) if k * safety.DT >= detected), None)
     escape = robust = False
@@ -228,11 +230,16 @@ def main(argv: list[str] | None = None) -> None:
                              "within this distance of the person: how strict the question is")
     parser.add_argument("--alternatives", type=int, default=ALTERNATIVES, metavar="N",
                         help=f"the most alternatives the robust escape keeps d_safe from (default {ALTERNATIVES})")
+    parser.add_argument("--sigmas", type=float, default=safety.DETECTION_SIGMAS, metavar="S",
+                        help=f"the detector's threshold (noise sigmas, default {safety.DETECTION_SIGMAS:g}, the suite's): a "
+                             "larger one sees the motion later and raises fewer false alarms")
     parser.add_argument("--out", type=Path, default=None, help="directory to write robust.md to")
     sweep.add_executor_arguments(parser)
     args = parser.parse_args(argv)
     if args.alternatives < 0:
         parser.error("--alternatives: expected a count >= 0")
+    if not args.sigmas > 0.0:
+        parser.error("--sigmas: expected a threshold > 0")
     merged = safety.merge(args.merge)
     d_safe = PlannerConfig().d_safe
     if args.kept_within is None:
@@ -240,7 +247,7 @@ def main(argv: list[str] | None = None) -> None:
     else:
         chosen = [r for r in merged.runs if r.min_distance >= d_safe and r.min_distance < args.kept_within]
     only = None if args.only is None else set(args.only)
-    tasks = [(r.robot, r.seed, r.method, r.min_distance, merged.settings, args.alternatives) for r in chosen
+    tasks = [(r.robot, r.seed, r.method, r.min_distance, merged.settings, args.alternatives, args.sigmas) for r in chosen
              if r.method == args.method and (only is None or (r.robot, r.seed) in only)]
     tasks.sort(key=lambda task: (safety.ROBOTS.index(task[0]), task[1]))
     verdicts = sweep.map_runs(analyse, tasks, **sweep.executor_options(args), label="robust escape")

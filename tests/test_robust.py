@@ -71,7 +71,8 @@ def test_the_verdict_is_asked_of_the_run_s_own_state_at_the_detection():
     robot = load_robot("panda")
     case = safety.draw_case(robot, 258)
     run = safety.run_case(robot, safety.worker_planner("panda", "qp_ssm", settings), case, "qp_ssm")
-    verdict = robust.analyse(("panda", 258, "qp_ssm", run.min_distance, settings, robust.ALTERNATIVES))
+    verdict = robust.analyse(("panda", 258, "qp_ssm", run.min_distance, settings, robust.ALTERNATIVES,
+                              safety.DETECTION_SIGMAS))
     assert verdict.min_distance == run.min_distance < PlannerConfig().d_safe
     assert verdict.escape is run.detected_escape is True
     assert verdict.alternatives == min(robust.ALTERNATIVES, verdict.agreeing) > 0
