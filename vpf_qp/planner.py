@@ -24,7 +24,7 @@ from . import fields, qp, solvers, tasks
 from .config import PlannerConfig
 from .distance import capsule_distances
 from .errors import InputError, UnknownNameError
-from .escape import ChainMotion, EscapePlan, EscapeSearch, require_serial_chain
+from .escape import ChainMotion, EscapePlan, EscapeSearch, reach_sweep, require_serial_chain
 from .detour import Detour, make_detour
 from .geometry import HumanArm, pack_obstacles
 from .limits import (
@@ -123,7 +123,8 @@ class StepInfo:
       :attr:`Planner.fault_counts` counts them since the planner was built.
     * ``tracker_age`` (s) since the tracker's newest frame (None without a tracker).
     * ``escape_margin`` (m): in mode ``"escape"``, the plan's least predicted distance less
-      ``d_safe`` over the horizon (>= 0); None otherwise.
+      ``d_safe`` over the horizon (>= 0, or below 0 for an escape kept to under a prediction it
+      no longer clears, ``PlannerConfig.escape_commit``); None otherwise.
     * ``separation`` (m) to the nearest person, ``protective_distance`` S_p (m) and ``ssm_scale``
       (0..1, the factor on the task speed) of speed and separation monitoring (None, None, 1
       without it). ``ssm_held_links``: with the SSM hold (``PlannerConfig.w_ssm_hold``), the link
@@ -320,7 +321,7 @@ class Planner:
             self._escape = EscapeSearch(
                 robot, horizon=self.config.escape_horizon, period=self.config.escape_period,
                 samples=self.config.escape_samples, rounds=self.config.escape_rounds, dq_max=robot.dq_max,
-                ddq_max=self.ddq_max, d_safe=self.config.d_safe,
+                ddq_max=self.ddq_max, d_safe=self.config.d_safe, commit=self.config.escape_commit,
             )
         self.reset()
 
@@ -430,6 +431,8 @@ class Planner:
             if escape is not None:
                 mode = "escape"
                 result = self._retarget(result, escape.command)
+        elif self._escape is not None:
+            self._escape.release()
         dq, resolution, repulsion = result.dq, result.resolution, result.repulsion
         self._last_problem = result.problem
         if stale:
@@ -706,16 +709,21 @@ class Planner:
         horizon. Only the obstacles of the pairs take part: the cost grows with their number."""
         nearby = obstacle_set.subset(np.unique(pairs.obstacles))
         if not nearby.moving:
+            self._escape.release()
             return None
+        until = None
+        if self.config.escape_sweep > 0.0:
+            nearby, until = reach_sweep(nearby, self.config.escape_sweep)
         chain = ChainMotion.of(self.robot, check=False)  # checked in __init__
-        incumbent = self._escape.check(chain, q, dq, nearby)
+        incumbent = self._escape.check(chain, q, dq, nearby, until)
         if incumbent >= self._escape.ticks:
             return None
-        plan = self._escape.plan(chain, q, self._state.dq_prev, dt, nearby, incumbent)
-        # Without an escape in hand the QP's own retreat (repulsion, yield, rows: every joint
-        # along the normals) stays. Taking the longest-lasting plan instead saved more breaches
-        # but deepened unavoidable contacts and cost arrivals (docs/safety_results.md).
-        return plan if plan is not None and plan.escapes else None
+        plan = self._escape.plan(chain, q, self._state.dq_prev, dt, nearby, incumbent, until)
+        # Without an escape in hand (found now, or kept to: escape_commit) the QP's own retreat
+        # (repulsion, yield, rows: every joint along the normals) stays. Taking the
+        # longest-lasting plan instead saved more breaches but deepened unavoidable contacts and
+        # cost arrivals (docs/safety_results.md).
+        return plan if plan is not None and (plan.escapes or plan.committed) else None
 
     def _joint_bounds(self, q, dq_prev, dt) -> tuple[Bounds, np.ndarray]:
         """The joint velocity bounds (rad/s) at ``q`` after ``dq_prev``: acceleration, then
