@@ -4,11 +4,9 @@ The scene: the robot at random configurations, a hand (a 5 cm ball) 0.3 m from i
 coming straight at it at 0.6 m/s, so that braking does not keep ``d_safe`` and the search runs.
 Each sample times one ``EscapeSearch.check`` (the QP answer held and braked, one roll-out) and
 one ``EscapeSearch.plan`` (up to ``escape_rounds`` rounds of ``escape_samples`` roll-outs) with
-the default ``PlannerConfig`` with the screened ``ESCAPE_HORIZON`` (the look-ahead is off by default), the same calls the planner makes in mode ``"escape"``.
-With ``--sweep M`` the hand is a reach of unknown end (``PlannerConfig.escape_sweep``,
-:func:`vpf_qp.escape.reach_sweep`), built once per sample inside the check's time:
+the default ``PlannerConfig`` with the screened ``ESCAPE_HORIZON`` (the look-ahead is off by default), the same calls the planner makes in mode ``"escape"``:
 
-    python benchmarks/escape_timing.py [--samples 300] [--robots mico2,panda] [--sweep 0.8]
+    python benchmarks/escape_timing.py [--samples 300] [--robots mico2,panda]
 
 prints a table of medians and p99s (µs, wall clock, ``time.perf_counter_ns``) and how often the
 search found an escape.
@@ -22,7 +20,7 @@ import time
 import numpy as np
 
 from vpf_qp.config import ESCAPE_HORIZON, PlannerConfig
-from vpf_qp.escape import ChainMotion, EscapeSearch, reach_sweep
+from vpf_qp.escape import ChainMotion, EscapeSearch
 from vpf_qp.geometry import Sphere, pack_obstacles
 from vpf_qp.robots import load_robot
 
@@ -50,17 +48,16 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
     for _ in range(samples):
         q = robot.random_configuration(rng, inset=0.1)  # room for the roll-outs' motion
         robot.update(q)
-        hand = _hand(robot, rng)
+        obstacles = _hand(robot, rng)
         chain = ChainMotion.of(robot)
         t0 = time.perf_counter_ns()
-        obstacles, until = reach_sweep(hand, config.escape_sweep) if config.escape_sweep > 0.0 else (hand, None)
-        incumbent = search.check(chain, q, dq, obstacles, until)
+        incumbent = search.check(chain, q, dq, obstacles)
         check_ns.append(time.perf_counter_ns() - t0)
         if incumbent >= search.ticks:
             continue
         search.reset()  # every sample a fresh search, not seeded by the last one
         t0 = time.perf_counter_ns()
-        plan = search.plan(chain, q, dq, 0.02, obstacles, incumbent, until)
+        plan = search.plan(chain, q, dq, 0.02, obstacles, incumbent)
         plan_ns.append(time.perf_counter_ns() - t0)
         searched += 1
         escapes += plan is not None and plan.escapes
@@ -71,9 +68,8 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
 
 
 def table(rows: list[dict], config: PlannerConfig) -> str:
-    sweep = f", reach sweep {config.escape_sweep} m" if config.escape_sweep > 0.0 else ""
     lines = [f"Escape look-ahead: horizon {config.escape_horizon} s at {config.escape_period} s ticks, "
-             f"{config.escape_samples} sequences x up to {config.escape_rounds} rounds{sweep}",
+             f"{config.escape_samples} sequences x up to {config.escape_rounds} rounds",
              "",
              "| robot | nv | check median (µs) | check p99 (µs) | searches | search median (µs) | search p99 (µs) | escapes found |",
              "|---|---|---|---|---|---|---|---|"]
@@ -87,10 +83,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=300)
     parser.add_argument("--robots", default=",".join(ROBOTS))
-    parser.add_argument("--sweep", type=float, default=0.0, help="PlannerConfig.escape_sweep (m), 0: off")
     args = parser.parse_args(argv)
-    # the screened horizon (off by default)
-    config = PlannerConfig(escape_horizon=ESCAPE_HORIZON, escape_sweep=args.sweep)
+    config = PlannerConfig(escape_horizon=ESCAPE_HORIZON)  # the screened horizon (off by default)
     measure(args.robots.split(",")[0], 2, config)  # compile the roll-outs before timing
     print(table([measure(name, args.samples, config) for name in args.robots.split(",")], config))
 

@@ -105,8 +105,6 @@ def test_escape_timing_script(capsys):
     assert row["searches"] >= 1 and row["search_median_us"] > row["check_median_us"] > 0
     with pytest.raises(ValueError, match="look-ahead is off"):
         module.measure("panda", 6, module.PlannerConfig())  # the default
-    module.main(["--samples", "4", "--robots", "mico2", "--sweep", "0.8"])
-    assert "reach sweep 0.8 m" in capsys.readouterr().out
 
 
 def test_tracker_script(capsys):

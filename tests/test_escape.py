@@ -11,11 +11,7 @@ import vpf_qp
 from vpf_qp.config import ESCAPE_HORIZON, PlannerConfig
 from vpf_qp.distance import capsule_distances
 from vpf_qp.errors import ConfigError
-from vpf_qp.distance import segment_distance
-from vpf_qp.escape import (
-    SWEEP_MIN_SPEED, SWEEP_SPEED, ChainMotion, EscapeSearch, Sequences, reach_sweep, require_serial_chain, rollouts, score,
-)
-from vpf_qp.geometry import ObstacleSet
+from vpf_qp.escape import ChainMotion, EscapeSearch, Sequences, require_serial_chain, rollouts, score
 from vpf_qp.geometry import Sphere, pack_obstacles
 from vpf_qp.robots import load_robot
 
@@ -190,76 +186,6 @@ def test_the_search_is_reproducible_and_yields_to_a_better_incumbent():
     assert search.plan(chain, q, np.zeros(robot.nv), 0.02, obstacles, incumbent=search.ticks + 1.0) is None
 
 
-def _moved(obstacles, until, t):
-    """The capsules' ends (M, 3) at ``t`` s as :func:`rollouts` moves them."""
-    moved = np.minimum(t, until)[:, None]
-    return obstacles.a + obstacles.velocity_a * moved, obstacles.b + obstacles.velocity_b * moved
-
-
-def test_a_reach_sweep_holds_every_continuation_that_stops_within_its_reach():
-    """Each end faster than SWEEP_MIN_SPEED, going on along its direction at any speed up to
-    the sweep's and stopping anywhere within the reach, lies in one of the sweep's capsules
-    at every time; the slow ones move on as they were."""
-    rng = np.random.default_rng(5)
-    m, reach = 6, 0.4
-    a, b = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
-    velocity_a, velocity_b = rng.normal(size=(m, 3)), rng.normal(size=(m, 3))
-    velocity_a[0] *= 0.1 / np.linalg.norm(velocity_a[0])  # a standing end
-    velocity_a[1], velocity_b[1] = 0.0, 0.0  # a standing capsule
-    obstacles = ObstacleSet(a, b, np.full(m, 0.05), velocity_a, velocity_b, np.arange(m))
-    swept, until = reach_sweep(obstacles, reach)
-    np.testing.assert_array_equal(until[1], np.inf)
-    ends, velocities = np.concatenate((a, b)), np.concatenate((velocity_a, velocity_b))
-    for end, velocity in zip(ends, velocities):
-        speed = np.linalg.norm(velocity)
-        if speed < SWEEP_MIN_SPEED:
-            continue
-        for _ in range(20):
-            pace, stop, t = rng.uniform(0, max(speed, SWEEP_SPEED)), rng.uniform(0, reach), rng.uniform(0, 2.0)
-            point = end + velocity / speed * min(pace * t, stop)
-            A, B = _moved(swept, until, t)
-            assert min(segment_distance(point, point, A[i], B[i]) for i in range(len(swept))) < 1e-12
-    A, B = _moved(swept, until, 1.5)
-    np.testing.assert_allclose((A[1], B[1]), (a[1], b[1]))
-    slow = SWEEP_MIN_SPEED / 2 / np.linalg.norm(velocities, axis=1).max()
-    calm = ObstacleSet(a, b, np.full(m, 0.05), velocity_a * slow, velocity_b * slow, np.arange(m))
-    same, until = reach_sweep(calm, reach)
-    assert len(same) == m and np.all(until == np.inf)
-
-
-def test_an_obstacle_that_stops_short_lets_a_still_arm_keep_its_distance():
-    """A hand coming at 0.6 m/s from 0.3 m: at constant velocity it reaches a still arm within
-    the horizon; stopped after 0.2 m (``until``, or a reach sweep of 0.2 m) it does not."""
-    robot = load_robot("mico2")
-    q = robot.q_home.copy()
-    search = _search(robot)
-    hand = _hand_at_the_end_effector(robot, q, speed=0.6, gap=0.3)
-    robot.update(q)
-    chain = ChainMotion.of(robot)
-    still = np.zeros(robot.nv)
-    assert search.check(chain, q, still, hand) < search.ticks
-    assert search.check(chain, q, still, hand, until=np.array([0.2 / 0.6])) > search.ticks
-    assert search.check(chain, q, still, *reach_sweep(hand, 0.2)) > search.ticks
-    assert search.check(chain, q, still, *reach_sweep(hand, 0.3)) < search.ticks  # the sweep's tip gets there
-
-
-def test_the_planner_plays_its_answers_against_the_reach_sweep():
-    """The same hand in the planner: with the look-ahead at constant velocity the arm escapes;
-    with a sweep of 0.2 m the hand cannot reach it and the fields' answer stands."""
-    robot = load_robot("mico2")
-    q = robot.q_home.copy()
-    robot.update(q)
-    A, B, R = robot.capsule_segments()
-    hand = _hand_at_the_end_effector(robot, q, speed=0.6, gap=0.3)
-    sphere = Sphere(hand.a[0], float(hand.radius[0]), velocity=hand.velocity_a[0])
-    goal = robot.ee_position(q)
-    modes = {}
-    for sweep in (0.0, 0.2):
-        planner = vpf_qp.Planner(robot, PlannerConfig(escape_horizon=0.8, escape_sweep=sweep))
-        modes[sweep] = planner.step(q, goal, [sphere], dt=0.02).info.mode
-    assert modes[0.0] == "escape" and modes[0.2] != "escape", modes
-
-
 def test_a_committed_search_keeps_to_its_last_escape_for_its_commitment():
     """Once an escape is found, a step whose search finds none plays that escape on (within the
     limits), for ``commit`` s after it was found; a clear check or a release ends it."""
@@ -308,8 +234,6 @@ def test_a_branching_arm_is_refused():
 def test_the_escape_parameters_are_validated(value):
     with pytest.raises(ConfigError, match="escape_horizon"):
         PlannerConfig(escape_horizon=value)
-    with pytest.raises(ConfigError, match="escape_sweep"):
-        PlannerConfig(escape_sweep=value)
     with pytest.raises(ConfigError, match="escape_commit"):
         PlannerConfig(escape_commit=value)
     with pytest.raises(ConfigError, match="escape_samples"):
@@ -342,12 +266,11 @@ def test_the_escape_saves_a_reach_that_the_one_step_qp_loses():
 
 
 def test_an_escape_kept_to_saves_a_reach_that_a_fresh_search_loses():
-    """mico2 8764 of the safety suite (a fast reach, docs/safety_results.md): against the reach
-    sweep the look-ahead finds escapes and loses them as the tracked hand speeds up, and the arm
-    is caught 8 mm from it; kept to for the horizon (``escape_commit``), the run keeps 4 cm."""
-    sweep = dict(escape_horizon=ESCAPE_HORIZON, escape_sweep=0.8)
-    lost, _, _ = _run("mico2", 8764, **sweep)
-    kept, record, _ = _run("mico2", 8764, **sweep, escape_commit=ESCAPE_HORIZON)
+    """mico2 8764 of the safety suite (a fast reach, docs/safety_results.md): the look-ahead
+    finds escapes and loses them as the tracked hand speeds up, and the arm is caught 8 mm from
+    it; kept to for the horizon (``escape_commit``), the run keeps 4 cm."""
+    lost, _, _ = _run("mico2", 8764, escape_horizon=ESCAPE_HORIZON)
+    kept, record, _ = _run("mico2", 8764, escape_horizon=ESCAPE_HORIZON, escape_commit=ESCAPE_HORIZON)
     assert lost.breach and not kept.breach
     assert "escape" in record.mode
 

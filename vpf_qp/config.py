@@ -176,11 +176,6 @@ class PlannerConfig:
       commit neither breaches (99 against 95) nor arrivals (45 runs arrive only with it, 38
       only without) moved beyond their noise, while the runs took 23 % longer
       (docs/safety_results.md).
-    * ``escape_sweep`` -- m: with the escape look-ahead on, a reach of unknown end
-      (:func:`vpf_qp.escape.reach_sweep`): a tracked end of the person moving faster than 0.5 m/s
-      may go on along its direction at up to 2 m/s and stop anywhere within this distance, and
-      the look-ahead's check and search keep ``d_safe`` from all of those continuations at once
-      rather than from the one at constant velocity. 0 (the default) turns it off.
     * ``escape_commit`` -- s: with the escape look-ahead on, how long the arm keeps to the last
       escape found when a later step's search finds none. A tracked hand speeds up over a reach
       (the filter lags it), so the prediction turns worse mid-retreat, and dropping the retreat
@@ -283,7 +278,6 @@ class PlannerConfig:
     stale_approach_speed: float = 0.1
     escape_horizon: float = 0.0
     escape_period: float = 0.04
-    escape_sweep: float = 0.0
     escape_commit: float = 0.0
     escape_samples: int = 64
     escape_rounds: int = 3
@@ -322,7 +316,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty stale_approach_speed escape_horizon escape_sweep escape_commit slack_distance_power d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed escape_horizon escape_commit slack_distance_power d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

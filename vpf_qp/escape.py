@@ -89,43 +89,6 @@ class ChainMotion:
         return points[:k], points[k:]
 
 
-#: How fast (m/s) the tip of a reach sweep runs ahead of a moving end (:func:`reach_sweep`):
-#: ISO 13855's approach speed for a hand within 0.5 m.
-SWEEP_SPEED = 2.0
-#: The speed (m/s) from which a tracked end counts as reaching (:func:`reach_sweep`). A standing
-#: person's tracked closing speed is 0.12-0.35 m/s (docs/safety_results.md), a reach's 1-2 m/s.
-SWEEP_MIN_SPEED = 0.5
-
-
-def reach_sweep(obstacles: ObstacleSet, reach: float) -> tuple[ObstacleSet, np.ndarray]:
-    """The obstacles of a reach whose end is unknown, for :func:`rollouts` (``until``, s).
-
-    A tracked end moving faster than :data:`SWEEP_MIN_SPEED` may go on along its direction of
-    motion at up to ``max(its speed, SWEEP_SPEED)`` and stop anywhere within ``reach`` (m) of
-    where it is, to stand there: the person may be reaching for a point short of the arm or
-    into it, which the stream cannot tell yet. Each such end adds a capsule of its obstacle's
-    radius from where it is (standing) to a tip that runs ahead at that speed until ``reach``
-    out, so every such continuation of the end stays inside it; its own capsule moves on at
-    its velocity until its faster end has gone ``reach``, then stands. Slower capsules move on
-    at their velocities throughout, as without the sweep."""
-    speed = np.linalg.norm(np.concatenate((obstacles.velocity_a, obstacles.velocity_b)), axis=1)
-    m = len(obstacles)
-    lead = np.maximum(speed[:m], speed[m:])
-    with np.errstate(divide="ignore"):
-        until = np.where(lead >= SWEEP_MIN_SPEED, reach / lead, np.inf)
-    swept = speed >= SWEEP_MIN_SPEED
-    ends = np.concatenate((obstacles.a, obstacles.b))[swept]
-    tip_speed = np.maximum(speed[swept], SWEEP_SPEED)
-    tip_velocity = np.concatenate((obstacles.velocity_a, obstacles.velocity_b))[swept] * (tip_speed / speed[swept])[:, None]
-    sweeps = ObstacleSet(
-        np.concatenate((obstacles.a, ends)), np.concatenate((obstacles.b, ends)),
-        np.concatenate((obstacles.radius, np.tile(obstacles.radius, 2)[swept])),
-        np.concatenate((obstacles.velocity_a, np.zeros_like(ends))), np.concatenate((obstacles.velocity_b, tip_velocity)),
-        np.concatenate((obstacles.source, np.tile(obstacles.source, 2)[swept])),
-    )
-    return sweeps, np.concatenate((until, reach / tip_speed))
-
-
 @dataclass(frozen=True)
 class Sequences:
     """A family of command sequences (:func:`rollouts`): from ``start`` (N, nv) rad/s, each
@@ -150,12 +113,11 @@ class Sequences:
 
 
 def rollouts(chain: ChainMotion, q: np.ndarray, q_lower: np.ndarray, q_upper: np.ndarray, sequences: Sequences,
-             ddq_max: np.ndarray, period: float, ticks: int, obstacles: ObstacleSet, d_safe: float,
-             until: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             ddq_max: np.ndarray, period: float, ticks: int, obstacles: ObstacleSet, d_safe: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Play each sequence for ``ticks`` periods of ``period`` s from ``q`` against the obstacles
-    moving at their present velocities, each until its ``until`` (M,) s and standing from then on
-    (None: moving throughout). A sequence stops at its first failing tick: a pair closer than
-    ``d_safe`` or a joint past its position limit.
+    moving at their present velocities. A sequence stops at its first failing tick: a pair
+    closer than ``d_safe`` or a joint past its position limit.
 
     Returns, per sequence (N,): the ticks kept, from the first on (it escapes when it keeps all
     ``ticks``); the least pair distance less ``d_safe`` over the ticks played (m, -inf past a
@@ -163,17 +125,15 @@ def rollouts(chain: ChainMotion, q: np.ndarray, q_lower: np.ndarray, q_upper: np
     (rad)."""
     n = sequences.target.shape[0]
     lasted, margin, travel = np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n)
-    until = np.full(len(obstacles), np.inf) if until is None else np.asarray(until, dtype=float)
     _rollouts(q, q_lower, q_upper, sequences.start, sequences.target, sequences.switch, ddq_max * period, period, ticks,
               chain.axes, chain.origins, chain.prismatic, chain.ends, chain.capsule_joint, chain.radius,
-              obstacles.a, obstacles.b, obstacles.velocity_a, obstacles.velocity_b, until, obstacles.radius, d_safe,
-              lasted, margin, travel)
+              obstacles.a, obstacles.b, obstacles.velocity_a, obstacles.velocity_b, obstacles.radius, d_safe, lasted, margin, travel)
     return lasted, margin, travel
 
 
 @numba.njit(cache=True, nogil=True)
 def _rollouts(q, q_lower, q_upper, start, target, switch, step, period, ticks, axes, origins, prismatic, ends, capsule_joint,
-              radius, oa, ob, va, vb, until, obstacle_radius, d_safe, lasted, margin, travel) -> None:
+              radius, oa, ob, va, vb, obstacle_radius, d_safe, lasted, margin, travel) -> None:
     n_seq, nv = target.shape
     k_caps, m_obs = radius.shape[0], obstacle_radius.shape[0]
     u, offset = np.empty(nv), np.empty(nv)
@@ -198,10 +158,9 @@ def _rollouts(q, q_lower, q_upper, start, target, switch, step, period, ticks, a
             _move_ends(axes, origins, prismatic, ends, capsule_joint, offset, rot, trans, e_rot, e_trans, points)
             time = tick * period
             for m in range(m_obs):
-                moved = min(time, until[m])
                 for r in range(3):
-                    pa[m, r] = oa[m, r] + va[m, r] * moved
-                    pb[m, r] = ob[m, r] + vb[m, r] * moved
+                    pa[m, r] = oa[m, r] + va[m, r] * time
+                    pb[m, r] = ob[m, r] + vb[m, r] * time
             gap = np.inf
             for k in range(k_caps):
                 for m in range(m_obs):
@@ -330,25 +289,24 @@ class EscapeSearch:
         """Forget the last escape found: a step that does not consult the look-ahead."""
         self._committed = None
 
-    def _play(self, chain: ChainMotion, q: np.ndarray, sequences: Sequences, obstacles: ObstacleSet, until):
+    def _play(self, chain: ChainMotion, q: np.ndarray, sequences: Sequences, obstacles: ObstacleSet):
         return rollouts(chain, q, self.robot.q_lower, self.robot.q_upper, sequences, self.ddq_max, self.period, self.ticks,
-                        obstacles, self.d_safe, until)
+                        obstacles, self.d_safe)
 
-    def check(self, chain: ChainMotion, q: np.ndarray, dq: np.ndarray, obstacles: ObstacleSet,
-              until: np.ndarray | None = None) -> float:
+    def check(self, chain: ChainMotion, q: np.ndarray, dq: np.ndarray, obstacles: ObstacleSet) -> float:
         """The :func:`score` of the command ``dq`` (rad/s) held and then braked to rest as hard
         as the limits allow; it keeps ``d_safe`` over the horizon when above :attr:`ticks`.
-        ``until`` as :func:`rollouts`. A clear check forgets the last plan: the next escape
-        starts afresh."""
+        A clear check forgets the last plan (and any escape kept to): the next escape starts
+        afresh."""
         nv = self.robot.nv
         brake = Sequences(dq[None, :], np.zeros((1, nv)), np.zeros((1, nv)))
-        lasted, margin, travel = self._play(chain, q, brake, obstacles, until)
+        lasted, margin, travel = self._play(chain, q, brake, obstacles)
         if lasted[0] == self.ticks:
             self._last = self._committed = None
         return float(score(lasted, margin, travel, self.ticks)[0])
 
     def plan(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float, obstacles: ObstacleSet,
-             incumbent: float = -np.inf, until: np.ndarray | None = None) -> EscapePlan | None:
+             incumbent: float = -np.inf) -> EscapePlan | None:
         """Search for the best sequence by :func:`score` from the last command ``dq_prev``
         (rad/s) for the arm at ``q`` (rad): an escape with the least joint travel, else the one
         that keeps the arm clear longest, then with the largest margin. None when none scores
@@ -365,7 +323,7 @@ class EscapeSearch:
         start = np.broadcast_to(dq_prev, (samples, nv))
         best, best_target, best_switch, best_lasted, best_margin = incumbent, None, None, 0, -np.inf
         for round_ in range(self.rounds):
-            lasted, margin, travel = self._play(chain, q, Sequences(start, target, switch), obstacles, until)
+            lasted, margin, travel = self._play(chain, q, Sequences(start, target, switch), obstacles)
             ranks = score(lasted, margin, travel, self.ticks)
             i = int(np.argmax(ranks))
             if ranks[i] > best:
@@ -382,7 +340,7 @@ class EscapeSearch:
         if best_lasted == self.ticks and self.commit > 0.0:
             self._committed = (best_target, best_switch, self.commit)
         elif best_lasted < self.ticks and self._committed is not None:
-            return self._keep_committed(chain, q, dq_prev, dt, obstacles, until)
+            return self._keep_committed(chain, q, dq_prev, dt, obstacles)
         if best_target is None:
             return None
         self._last = (best_target, best_switch)
@@ -390,13 +348,13 @@ class EscapeSearch:
         return EscapePlan(chosen.commands(1, self.ddq_max, dt)[0, 0], best_lasted == self.ticks, best_margin)
 
     def _keep_committed(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float,
-                        obstacles: ObstacleSet, until) -> EscapePlan:
+                        obstacles: ObstacleSet) -> EscapePlan:
         """The last escape found, played on from ``q`` after ``dq_prev``: the prediction that
         no longer lets any sequence escape (a tracked hand that speeds up) came after the one
         the escape was made for, and giving the escape up for the fields' answer mid-retreat
         loses the ground it gained. Its margin is the one it has under the new prediction."""
         target, switch, _ = self._committed
         kept = Sequences(dq_prev[None, :], target[None, :], switch[None, :])
-        lasted, margin, _ = self._play(chain, q, kept, obstacles, until)
+        lasted, margin, _ = self._play(chain, q, kept, obstacles)
         return EscapePlan(kept.commands(1, self.ddq_max, dt)[0, 0], bool(lasted[0] == self.ticks), float(margin[0]),
                           committed=True)

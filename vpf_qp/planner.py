@@ -24,7 +24,7 @@ from . import fields, qp, solvers, tasks
 from .config import PlannerConfig
 from .distance import capsule_distances
 from .errors import InputError, UnknownNameError
-from .escape import ChainMotion, EscapePlan, EscapeSearch, reach_sweep, require_serial_chain
+from .escape import ChainMotion, EscapePlan, EscapeSearch, require_serial_chain
 from .detour import Detour, make_detour
 from .geometry import HumanArm, pack_obstacles
 from .limits import (
@@ -711,14 +711,11 @@ class Planner:
         if not nearby.moving:
             self._escape.release()
             return None
-        until = None
-        if self.config.escape_sweep > 0.0:
-            nearby, until = reach_sweep(nearby, self.config.escape_sweep)
         chain = ChainMotion.of(self.robot, check=False)  # checked in __init__
-        incumbent = self._escape.check(chain, q, dq, nearby, until)
+        incumbent = self._escape.check(chain, q, dq, nearby)
         if incumbent >= self._escape.ticks:
             return None
-        plan = self._escape.plan(chain, q, self._state.dq_prev, dt, nearby, incumbent, until)
+        plan = self._escape.plan(chain, q, self._state.dq_prev, dt, nearby, incumbent)
         # Without an escape in hand (found now, or kept to: escape_commit) the QP's own retreat
         # (repulsion, yield, rows: every joint along the normals) stays. Taking the
         # longest-lasting plan instead saved more breaches but deepened unavoidable contacts and
