@@ -180,6 +180,8 @@ class PlannerConfig:
       escape found when a later step's search finds none. A tracked hand speeds up over a reach
       (the filter lags it), so the prediction turns worse mid-retreat, and dropping the retreat
       for the fields' answer then gives up the ground it gained. 0 (the default): no commitment.
+      With the look-ahead at 1.2 s, 1.2 s saved 74 of the 591 breaches of the safety suite's
+      breaching runs (net) and made about 44 in its 602 near misses (docs/safety_results.md).
     * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
       roll-outs model the next horizon, they are not the command.
     * ``escape_samples``, ``escape_rounds`` -- sequences per round (64) and rounds (3) of the
