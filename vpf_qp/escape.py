@@ -335,8 +335,8 @@ class EscapeSearch:
             target = np.clip(rng.normal(target[elite].mean(0), target[elite].std(0) + 0.05 * dq_max, (samples, nv)), -dq_max, dq_max)
             switch = np.clip(rng.normal(switch[elite].mean(0), switch[elite].std(0) + self.period, (samples, nv)), 0.0, horizon)
         if self._committed is not None:  # one step older
-            target, switch, left = self._committed
-            self._committed = (target, np.maximum(switch - dt, 0.0), left - dt) if left > dt else None
+            kept_target, kept_switch, left = self._committed
+            self._committed = (kept_target, np.maximum(kept_switch - dt, 0.0), left - dt) if left > dt else None
         if best_lasted == self.ticks and self.commit > 0.0:
             self._committed = (best_target, best_switch, self.commit)
         elif best_lasted < self.ticks and self._committed is not None:
