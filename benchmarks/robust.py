@@ -165,8 +165,8 @@ def analyse(task: tuple) -> Verdict:
     case = safety.draw_case(robot, seed)
     frames = case.stream().frames(0.0, case.duration)
     record = safety.Record()
-    run = safety.run_case(robot, safety.worker_planner(name, method, settings), case, method, frames=frames,
-                          record=record, judge="none")
+    planner = safety.worker_planner(name, method, settings)
+    run = safety.run_case(robot, planner, case, method, frames=frames, record=record, judge="none")
     detected = safety.detected_at(case, frames, sigmas)
     # The first tick at or after the detection, as run_case takes the detection rule's state.
     tick = next((k for k in range(len(record.state)) if k * safety.DT >= detected), None)
@@ -175,7 +175,7 @@ def analyse(task: tuple) -> Verdict:
     if tick is not None:
         q, dq = record.state[tick]
         last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
-        d_safe = PlannerConfig().d_safe
+        d_safe = planner.config.d_safe  # the run's own, as run_case's searches
         escape = safety.find_escape(robot, case, q, dq, tick, last_tick, d_safe) is not None
         others, agreeing = alternatives(robot, case, detected, np.random.default_rng([seed, tick, 4241]), most)
         if others:
@@ -241,7 +241,7 @@ def main(argv: list[str] | None = None) -> None:
     if not args.sigmas > 0.0:
         parser.error("--sigmas: expected a threshold > 0")
     merged = safety.merge(args.merge)
-    d_safe = PlannerConfig().d_safe
+    d_safe = PlannerConfig(**dict(merged.settings)).d_safe  # the runs' own
     if args.kept_within is None:
         chosen = [r for r in merged.runs if r.breach and r.detected_escape]
     else:
