@@ -134,6 +134,20 @@ def test_escapes_rank_first_by_least_travel_and_the_rest_by_ticks_then_margin():
     assert rank(2, 0.2) > rank(2, 0.1)
 
 
+def test_with_a_clearance_escapes_rank_by_margin_up_to_it_then_by_least_travel():
+    def rank(lasted, margin, travel=0.0, clearance=0.05):
+        return score(np.array([lasted]), np.array([margin]), np.array([travel]), ticks=5, clearance=clearance)[0]
+    assert rank(5, 0.0, travel=0.0) > rank(4, 1e9)  # any escape still beats any non-escape
+    assert rank(5, 0.05, travel=1e9) > rank(5, 0.049, travel=0.0)  # reaching the clearance first
+    assert rank(5, 0.03, travel=1.0) > rank(5, 0.01, travel=0.0)  # below it, the wider escape
+    assert rank(5, 0.2, travel=0.1) > rank(5, 0.5, travel=0.2)  # above it, the least travel
+    # A clearance of 0 is the ranking without one.
+    rng = np.random.default_rng(0)
+    lasted, margin, travel = rng.integers(0, 6, 50), rng.uniform(-0.1, 0.1, 50), rng.uniform(0.0, 2.0, 50)
+    margin[lasted == 5] = np.abs(margin[lasted == 5])
+    np.testing.assert_array_equal(score(lasted, margin, travel, 5, 0.0), score(lasted, margin, travel, 5))
+
+
 def _search(robot, **overrides):
     options = dict(horizon=0.8, period=0.04, samples=64, rounds=3, dq_max=robot.dq_max, ddq_max=np.full(robot.nv, 2.0),
                    d_safe=D_SAFE)
@@ -186,6 +200,27 @@ def test_the_search_is_reproducible_and_yields_to_a_better_incumbent():
     assert search.plan(chain, q, np.zeros(robot.nv), 0.02, obstacles, incumbent=search.ticks + 1.0) is None
 
 
+def test_a_search_with_a_clearance_finds_escapes_at_least_as_wide():
+    """The same first round, ranked by margin up to the clearance: never a narrower escape than
+    the least-travel one, and wider ones where they exist (the random states of the search test)."""
+    robot = load_robot("mico2")
+    rng = np.random.default_rng(3)
+    widened = 0
+    for _ in range(6):
+        q = robot.random_configuration(rng, inset=0.1)
+        hand = _hand_at_the_end_effector(robot, q)
+        robot.update(q)
+        chain = ChainMotion.of(robot)
+        least = _search(robot).plan(chain, q, np.zeros(robot.nv), 0.02, hand)
+        wide = _search(robot, clearance=0.05).plan(chain, q, np.zeros(robot.nv), 0.02, hand)
+        if least is None or not least.escapes:
+            continue
+        assert wide.escapes and wide.margin >= least.margin
+        assert np.all(np.abs(wide.command) <= robot.dq_max + 1e-12)
+        widened += wide.margin >= min(0.05, least.margin + 0.01)
+    assert widened >= 2
+
+
 def test_a_committed_search_keeps_to_its_last_escape_for_its_commitment():
     """Once an escape is found, a step whose search finds none plays that escape on (within the
     limits), for ``commit`` s after it was found; a clear check or a release ends it."""
@@ -236,6 +271,8 @@ def test_the_escape_parameters_are_validated(value):
         PlannerConfig(escape_horizon=value)
     with pytest.raises(ConfigError, match="escape_commit"):
         PlannerConfig(escape_commit=value)
+    with pytest.raises(ConfigError, match="escape_clearance"):
+        PlannerConfig(escape_clearance=value)
     with pytest.raises(ConfigError, match="escape_samples"):
         PlannerConfig(escape_samples=0)
 

@@ -182,6 +182,11 @@ class PlannerConfig:
       for the fields' answer then gives up the ground it gained. 0 (the default): no commitment.
       With the look-ahead at 1.2 s, 1.2 s saved 74 of the 591 breaches of the safety suite's
       breaching runs (net) and made about 44 in its 602 near misses (docs/safety_results.md).
+    * ``escape_clearance`` -- m: with the escape look-ahead on, the predicted margin over
+      ``d_safe`` that the search seeks in an escape: among escapes, one that reaches it wins (the
+      least joint travel first), and below it the widest wins. The prediction (constant velocity)
+      lags a hand that speeds up, so the escape that only just clears it is caught. 0 (the
+      default): the least travel among all escapes.
     * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
       roll-outs model the next horizon, they are not the command.
     * ``escape_samples``, ``escape_rounds`` -- sequences per round (64) and rounds (3) of the
@@ -281,6 +286,7 @@ class PlannerConfig:
     escape_horizon: float = 0.0
     escape_period: float = 0.04
     escape_commit: float = 0.0
+    escape_clearance: float = 0.0
     escape_samples: int = 64
     escape_rounds: int = 3
     w_damping: float = 1e-4
@@ -318,7 +324,7 @@ class PlannerConfig:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value <= 0:
                 raise ConfigError(f"PlannerConfig.{name}: expected a finite number > 0, got {value!r}")
-        non_negative = "yield_uncertainty stale_approach_speed escape_horizon escape_commit slack_distance_power d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
+        non_negative = "yield_uncertainty stale_approach_speed escape_horizon escape_commit escape_clearance slack_distance_power d_safe retreat_derate retreat_min_acceleration start_speed_floor w_position w_orientation w_repulsion w_yield w_ssm_hold w_damping w_smoothness w_posture".split()
         for name in non_negative:
             value = getattr(self, name)
             if not _is_number(value) or not math.isfinite(value) or value < 0:

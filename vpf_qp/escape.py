@@ -233,14 +233,20 @@ def _joint_motion(axis, origin, prismatic, angle, rot, trans) -> None:
         trans[r] = origin[r] - (rot[r, 0] * origin[0] + rot[r, 1] * origin[1] + rot[r, 2] * origin[2])
 
 
-def score(lasted: np.ndarray, margin: np.ndarray, travel: np.ndarray, ticks: int) -> np.ndarray:
-    """Ranks roll-outs of ``ticks`` ticks. An escape (all ticks kept) outranks every other, and
-    among escapes the least joint ``travel`` (rad) ranks first: the arm gives way no more than
-    the prediction asks, so the task resumes sooner. The others rank by the ticks kept, then
-    by the larger ``margin`` (m). ``tanh / 4`` lies in [-1/4, 1/4] (it saturates in floating
-    point), so a tick always outweighs any margin."""
+def score(lasted: np.ndarray, margin: np.ndarray, travel: np.ndarray, ticks: int, clearance: float = 0.0) -> np.ndarray:
+    """Ranks roll-outs of ``ticks`` ticks. An escape (all ticks kept) outranks every other.
+    Among escapes, one whose ``margin`` (m) reaches ``clearance`` (m) outranks one that does
+    not, and the least joint ``travel`` (rad) ranks first among those: the arm gives way no more
+    than the prediction asks, so the task resumes sooner. Escapes short of the clearance rank by
+    their margin: the prediction lags a reach that speeds up, and the wider escape is the one
+    that survives it. The others rank by the ticks kept, then by the larger margin. ``tanh / 4``
+    lies in [-1/4, 1/4] (it saturates in floating point), so a tick always outweighs any
+    margin; with ``clearance`` 0 every escape reaches it."""
     escaped = lasted == ticks
-    return np.where(escaped, ticks + 0.5 - 0.25 * np.tanh(travel), lasted + 0.25 * np.tanh(np.maximum(margin, -1e6)))
+    clear = ticks + 0.5 - 0.25 * np.tanh(travel)  # in (ticks + 1/4, ticks + 1/2]
+    if clearance > 0.0:  # short of it: in [ticks, ticks + 1/4)
+        clear = np.where(margin >= clearance, clear, ticks + 0.25 * np.maximum(margin, 0.0) / clearance)
+    return np.where(escaped, clear, lasted + 0.25 * np.tanh(np.maximum(margin, -1e6)))
 
 
 @dataclass(frozen=True)
@@ -267,15 +273,17 @@ class EscapeSearch:
     rad/s^2). Holds its random generator (seeded, restarted by :meth:`reset`, so a run is
     reproducible) and the last plan, which seeds the next step's search. With ``commit`` > 0 s,
     a step whose search finds no escape keeps to the last escape found, played on from where
-    the arm is, for up to ``commit`` s after it was found.
+    the arm is, for up to ``commit`` s after it was found. With ``clearance`` > 0 m, the search
+    prefers escapes whose predicted margin reaches it (:func:`score`) and goes on searching,
+    up to ``rounds``, until it finds one.
     """
 
     def __init__(self, robot, *, horizon: float, period: float, samples: int, rounds: int, dq_max: np.ndarray,
-                 ddq_max: np.ndarray, d_safe: float, seed: int = 0, commit: float = 0.0) -> None:
+                 ddq_max: np.ndarray, d_safe: float, seed: int = 0, commit: float = 0.0, clearance: float = 0.0) -> None:
         self.robot = robot
         self.ticks = max(int(math.ceil(horizon / period - 1e-9)), 1)
         self.period, self.samples, self.rounds, self.d_safe, self.seed = period, samples, rounds, d_safe, seed
-        self.commit = commit
+        self.commit, self.clearance = commit, clearance
         self.dq_max, self.ddq_max = np.asarray(dq_max, dtype=float), np.asarray(ddq_max, dtype=float)
         self.reset()
 
@@ -303,7 +311,7 @@ class EscapeSearch:
         lasted, margin, travel = self._play(chain, q, brake, obstacles)
         if lasted[0] == self.ticks:
             self._last = self._committed = None
-        return float(score(lasted, margin, travel, self.ticks)[0])
+        return float(score(lasted, margin, travel, self.ticks, self.clearance)[0])
 
     def plan(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float, obstacles: ObstacleSet,
              incumbent: float = -np.inf) -> EscapePlan | None:
@@ -312,7 +320,7 @@ class EscapeSearch:
         that keeps the arm clear longest, then with the largest margin. None when none scores
         above ``incumbent`` (the :meth:`check` of the command it would replace). The last plan,
         shifted by the step ``dt`` (s), competes in the first round; the search stops at the
-        first round that finds an escape."""
+        first round that finds an escape whose margin reaches the clearance."""
         rng, nv, samples, horizon = self._rng, self.robot.nv, self.samples, self.ticks * self.period
         dq_max = self.dq_max
         full = rng.choice((-1.0, 0.0, 1.0), (samples, nv), p=(0.4, 0.2, 0.4)) * dq_max
@@ -324,12 +332,12 @@ class EscapeSearch:
         best, best_target, best_switch, best_lasted, best_margin = incumbent, None, None, 0, -np.inf
         for round_ in range(self.rounds):
             lasted, margin, travel = self._play(chain, q, Sequences(start, target, switch), obstacles)
-            ranks = score(lasted, margin, travel, self.ticks)
+            ranks = score(lasted, margin, travel, self.ticks, self.clearance)
             i = int(np.argmax(ranks))
             if ranks[i] > best:
                 best, best_target, best_switch = ranks[i], target[i].copy(), switch[i].copy()
                 best_lasted, best_margin = int(lasted[i]), float(margin[i])
-            if best_lasted == self.ticks or round_ == self.rounds - 1:
+            if (best_lasted == self.ticks and best_margin >= self.clearance) or round_ == self.rounds - 1:
                 break
             elite = np.argsort(ranks)[-max(samples // 8, 2):]
             target = np.clip(rng.normal(target[elite].mean(0), target[elite].std(0) + 0.05 * dq_max, (samples, nv)), -dq_max, dq_max)

@@ -322,6 +322,7 @@ class Planner:
                 robot, horizon=self.config.escape_horizon, period=self.config.escape_period,
                 samples=self.config.escape_samples, rounds=self.config.escape_rounds, dq_max=robot.dq_max,
                 ddq_max=self.ddq_max, d_safe=self.config.d_safe, commit=self.config.escape_commit,
+                clearance=self.config.escape_clearance,
             )
         self.reset()
 
