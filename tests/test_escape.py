@@ -314,10 +314,11 @@ def test_an_escape_kept_to_saves_a_reach_that_a_fresh_search_loses():
 
 def test_a_wider_escape_saves_a_reach_that_the_least_travel_loses():
     """panda 3196 of the safety suite (a fast reach, docs/safety_results.md): the look-ahead's
-    least-travel escape is caught 8 mm from the hand; ranked by its margin up to 5 cm
-    (``escape_clearance``), the run keeps 4 cm."""
-    narrow, _, _ = _run("panda", 3196, escape_horizon=ESCAPE_HORIZON)
-    wide, record, _ = _run("panda", 3196, escape_horizon=ESCAPE_HORIZON, escape_clearance=0.05)
+    least-travel escape is caught 8 mm from the hand; ranked by its margin up to 5 cm (the
+    default ``escape_clearance``), the run keeps 4 cm."""
+    assert PlannerConfig().escape_clearance == 0.05
+    narrow, _, _ = _run("panda", 3196, escape_horizon=ESCAPE_HORIZON, escape_clearance=0.0)
+    wide, record, _ = _run("panda", 3196, escape_horizon=ESCAPE_HORIZON)
     assert narrow.breach and not wide.breach
     assert "escape" in record.mode
 

@@ -182,11 +182,13 @@ class PlannerConfig:
       for the fields' answer then gives up the ground it gained. 0 (the default): no commitment.
       With the look-ahead at 1.2 s, 1.2 s saved 74 of the 591 breaches of the safety suite's
       breaching runs (net) and made about 44 in its 602 near misses (docs/safety_results.md).
-    * ``escape_clearance`` -- m: with the escape look-ahead on, the predicted margin over
+    * ``escape_clearance`` -- m (0.05): with the escape look-ahead on, the predicted margin over
       ``d_safe`` that the search seeks in an escape: among escapes, one that reaches it wins (the
       least joint travel first), and below it the widest wins. The prediction (constant velocity)
-      lags a hand that speeds up, so the escape that only just clears it is caught. 0 (the
-      default): the least travel among all escapes.
+      lags a hand that speeds up, so the escape that only just clears it is caught. Against the
+      least travel among all escapes (0), 0.05 m saved 44 breaches and made 18 on the safety
+      suite's screened, held-out, near-miss and random runs, for 5 arrivals in 1,929 runs
+      (docs/safety_results.md, "The widest escape, up to a clearance").
     * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
       roll-outs model the next horizon, they are not the command.
     * ``escape_samples``, ``escape_rounds`` -- sequences per round (64) and rounds (3) of the
@@ -286,7 +288,7 @@ class PlannerConfig:
     escape_horizon: float = 0.0
     escape_period: float = 0.04
     escape_commit: float = 0.0
-    escape_clearance: float = 0.0
+    escape_clearance: float = 0.05
     escape_samples: int = 64
     escape_rounds: int = 3
     w_damping: float = 1e-4

@@ -275,7 +275,8 @@ class EscapeSearch:
     a step whose search finds no escape keeps to the last escape found, played on from where
     the arm is, for up to ``commit`` s after it was found. With ``clearance`` > 0 m, the search
     prefers escapes whose predicted margin reaches it (:func:`score`) and goes on searching,
-    up to ``rounds``, until it finds one.
+    up to ``rounds``, until it finds one (the planner passes ``PlannerConfig.escape_clearance``;
+    0 here is the plain least-travel ranking).
     """
 
     def __init__(self, robot, *, horizon: float, period: float, samples: int, rounds: int, dq_max: np.ndarray,
