@@ -164,16 +164,21 @@ def _hand_at_the_end_effector(robot, q, speed=0.6, gap=0.3):
     return pack_obstacles([Sphere(tip + (gap + R[-1] + 0.05) * out, 0.05, velocity=-speed * out)])
 
 
+def _reaching_states(robot, count, seed=3):
+    """``count`` random states of ``robot`` (q, its ChainMotion, a hand coming at its last capsule)."""
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        q = robot.random_configuration(rng, inset=0.1)
+        hand = _hand_at_the_end_effector(robot, q)
+        robot.update(q)
+        yield q, ChainMotion.of(robot), hand
+
+
 def test_the_search_finds_an_escape_where_braking_does_not(robot):
-    rng = np.random.default_rng(3)
     search = _search(robot)
     dq_prev = np.zeros(robot.nv)
     found = 0
-    for _ in range(3):
-        q = robot.random_configuration(rng, inset=0.1)
-        obstacles = _hand_at_the_end_effector(robot, q)
-        robot.update(q)
-        chain = ChainMotion.of(robot)
+    for q, chain, obstacles in _reaching_states(robot, 3):
         braking = search.check(chain, q, dq_prev, obstacles)
         if braking >= search.ticks:
             continue
@@ -204,13 +209,8 @@ def test_a_search_with_a_clearance_finds_escapes_at_least_as_wide():
     """The same first round, ranked by margin up to the clearance: never a narrower escape than
     the least-travel one, and wider ones where they exist (the random states of the search test)."""
     robot = load_robot("mico2")
-    rng = np.random.default_rng(3)
     widened = 0
-    for _ in range(6):
-        q = robot.random_configuration(rng, inset=0.1)
-        hand = _hand_at_the_end_effector(robot, q)
-        robot.update(q)
-        chain = ChainMotion.of(robot)
+    for q, chain, hand in _reaching_states(robot, 6):
         least = _search(robot).plan(chain, q, np.zeros(robot.nv), 0.02, hand)
         wide = _search(robot, clearance=0.05).plan(chain, q, np.zeros(robot.nv), 0.02, hand)
         if least is None or not least.escapes:
