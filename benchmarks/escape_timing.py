@@ -40,8 +40,7 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
         raise ValueError("config.escape_horizon is 0: the look-ahead is off, there is nothing to time")
     robot = load_robot(robot_name)
     ddq = config.ddq_limits(robot.nv)
-    search = EscapeSearch(robot, horizon=config.escape_horizon, period=config.escape_period, samples=config.escape_samples,
-                          rounds=config.escape_rounds, dq_max=robot.dq_max, ddq_max=ddq, d_safe=config.d_safe)
+    search = EscapeSearch.of(robot, config, ddq)  # as the planner builds it
     rng = np.random.default_rng(seed)
     check_ns, plan_ns, escapes, searched = [], [], 0, 0
     dq = np.zeros(robot.nv)
@@ -69,7 +68,7 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
 
 def table(rows: list[dict], config: PlannerConfig) -> str:
     lines = [f"Escape look-ahead: horizon {config.escape_horizon} s at {config.escape_period} s ticks, "
-             f"{config.escape_samples} sequences x up to {config.escape_rounds} rounds",
+             f"{config.escape_samples} sequences x up to {config.escape_rounds} rounds, clearance {config.escape_clearance} m",
              "",
              "| robot | nv | check median (µs) | check p99 (µs) | searches | search median (µs) | search p99 (µs) | escapes found |",
              "|---|---|---|---|---|---|---|---|"]

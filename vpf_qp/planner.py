@@ -318,12 +318,7 @@ class Planner:
         self._escape = None
         if self.config.escape_horizon > 0.0 and self.backend.kind != "pseudo_inverse":
             require_serial_chain(robot)  # here rather than mid-run
-            self._escape = EscapeSearch(
-                robot, horizon=self.config.escape_horizon, period=self.config.escape_period,
-                samples=self.config.escape_samples, rounds=self.config.escape_rounds, dq_max=robot.dq_max,
-                ddq_max=self.ddq_max, d_safe=self.config.d_safe, commit=self.config.escape_commit,
-                clearance=self.config.escape_clearance,
-            )
+            self._escape = EscapeSearch.of(robot, self.config, self.ddq_max)
         self.reset()
 
     def reset(self) -> None:
