@@ -187,7 +187,7 @@ class PlannerConfig:
       least joint travel first), and below it the widest wins. The prediction (constant velocity)
       lags a hand that speeds up, so the escape that only just clears it is caught. Against the
       least travel among all escapes (0), 0.05 m saved 44 breaches and made 18 on the safety
-      suite's screened, held-out, near-miss and random runs, for 5 arrivals in 1,929 runs
+      suite's screened, held-out, near-miss and random runs, for 5 arrivals in 1,617 runs
       (docs/safety_results.md, "The widest escape, up to a clearance").
     * ``escape_period`` -- s (0.04): the roll-outs' tick. Coarser than a control period: the
       roll-outs model the next horizon, they are not the command.
