@@ -7,13 +7,14 @@ the arm sideways out of the line first (safety suite, jaco2 289 in docs/safety_r
 per-step rule finds that: it needs a horizon.
 
 This module gives one. It is off by default: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)``
-turns it on, and on the safety suite it is neutral (docs/safety_results.md). Each step, the
-planner's QP answer is *checked*: held for a step and then braked to rest as hard as the limits
-allow, does the arm keep ``d_safe`` from every obstacle moving at its present velocity over the
-horizon? If it does, the answer stands (braking is
-always there to fall back on, and the next step checks again). If it does not, a sampled search
-looks for a command sequence that does (:class:`EscapeSearch`), and the planner's QP then tracks
-that sequence's next command under its hard rows and bounds.
+turns it on. On the safety suite it was neutral with the least-travel escape, and with the
+widest escape up to ``escape_clearance`` it saves about 6 % of the breaches for about 1 % of the
+arrivals (docs/safety_results.md). Each step, the planner's QP answer is *checked*: held for a
+step and then braked to rest as hard as the limits allow, does the arm keep ``d_safe`` from
+every obstacle moving at its present velocity over the horizon? If it does, the answer stands
+(braking is always there to fall back on, and the next step checks again). If it does not, a
+sampled search looks for a command sequence that does (:class:`EscapeSearch`), and the
+planner's QP then tracks that sequence's next command under its hard rows and bounds.
 
 The sequences are those of the safety suite's witness search: each joint moves its command
 towards a target velocity at its acceleration limit until a switch time, then brakes to rest.
