@@ -7,9 +7,9 @@ the arm sideways out of the line first (safety suite, jaco2 289 in docs/safety_r
 per-step rule finds that: it needs a horizon.
 
 This module gives one. It is off by default: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)``
-turns it on. On the safety suite it was neutral with the least-travel escape, and with the
-widest escape up to ``escape_clearance`` it saves about 6 % of the breaches for about 1 % of the
-arrivals (docs/safety_results.md). Each step, the planner's QP answer is *checked*: held for a
+turns it on. On the safety suite it saves breaches where they happen and makes a few where the
+arm had kept clear; over the whole run the two cannot be told apart, with the least-travel
+escape or the widest up to ``escape_clearance`` (docs/safety_results.md). Each step, the planner's QP answer is *checked*: held for a
 step and then braked to rest as hard as the limits allow, does the arm keep ``d_safe`` from
 every obstacle moving at its present velocity over the horizon? If it does, the answer stands
 (braking is always there to fall back on, and the next step checks again). If it does not, a
