@@ -39,8 +39,7 @@ def measure(robot_name: str, samples: int, config: PlannerConfig, seed: int = 0)
     if config.escape_horizon <= 0.0:
         raise ValueError("config.escape_horizon is 0: the look-ahead is off, there is nothing to time")
     robot = load_robot(robot_name)
-    ddq = config.ddq_limits(robot.nv)
-    search = EscapeSearch.of(robot, config, ddq)  # as the planner builds it
+    search = EscapeSearch.of(robot, config)  # as the planner builds it
     rng = np.random.default_rng(seed)
     check_ns, plan_ns, escapes, searched = [], [], 0, 0
     dq = np.zeros(robot.nv)

@@ -290,14 +290,13 @@ class EscapeSearch:
         self.reset()
 
     @classmethod
-    def of(cls, robot, config, ddq_max: np.ndarray) -> EscapeSearch:
+    def of(cls, robot, config) -> EscapeSearch:
         """The search a :class:`~vpf_qp.config.PlannerConfig` ``config`` asks for (its
-        ``escape_*`` settings and ``d_safe``), for ``robot`` at its velocity limits and the
-        acceleration limits ``ddq_max`` (nv,) rad/s^2: the planner's own, and what a benchmark
-        that times it must build."""
+        ``escape_*`` settings, ``d_safe`` and its acceleration limits), for ``robot`` at its
+        velocity limits: the planner's own, and what a benchmark that times it must build."""
         return cls(robot, horizon=config.escape_horizon, period=config.escape_period, samples=config.escape_samples,
-                   rounds=config.escape_rounds, dq_max=robot.dq_max, ddq_max=ddq_max, d_safe=config.d_safe,
-                   commit=config.escape_commit, clearance=config.escape_clearance)
+                   rounds=config.escape_rounds, dq_max=robot.dq_max, ddq_max=config.ddq_limits(robot.nv),
+                   d_safe=config.d_safe, commit=config.escape_commit, clearance=config.escape_clearance)
 
     def reset(self) -> None:
         self._rng = np.random.default_rng(self.seed)

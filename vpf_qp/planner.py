@@ -318,7 +318,7 @@ class Planner:
         self._escape = None
         if self.config.escape_horizon > 0.0 and self.backend.kind != "pseudo_inverse":
             require_serial_chain(robot)  # here rather than mid-run
-            self._escape = EscapeSearch.of(robot, self.config, self.ddq_max)
+            self._escape = EscapeSearch.of(robot, self.config)
         self.reset()
 
     def reset(self) -> None:
