@@ -9,12 +9,14 @@ per-step rule finds that: it needs a horizon.
 This module gives one. It is off by default: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)``
 turns it on. On the safety suite it saves breaches where they happen and makes a few where the
 arm had kept clear; over the whole run the two cannot be told apart, with the least-travel
-escape or the widest up to ``escape_clearance`` (docs/safety_results.md). Each step, the planner's QP answer is *checked*: held for a
-step and then braked to rest as hard as the limits allow, does the arm keep ``d_safe`` from
-every obstacle moving at its present velocity over the horizon? If it does, the answer stands
-(braking is always there to fall back on, and the next step checks again). If it does not, a
-sampled search looks for a command sequence that does (:class:`EscapeSearch`), and the
-planner's QP then tracks that sequence's next command under its hard rows and bounds.
+escape or the widest up to ``escape_clearance`` (docs/safety_results.md).
+
+Each step, the planner's QP answer is *checked*: held for a step and then braked to rest as
+hard as the limits allow, does the arm keep ``d_safe`` from every obstacle moving at its
+present velocity over the horizon? If it does, the answer stands (braking is always there to
+fall back on, and the next step checks again). If it does not, a sampled search looks for a
+command sequence that does (:class:`EscapeSearch`), and the planner's QP then tracks that
+sequence's next command under its hard rows and bounds.
 
 The sequences are those of the safety suite's witness search: each joint moves its command
 towards a target velocity at its acceleration limit until a switch time, then brakes to rest.
@@ -327,8 +329,9 @@ class EscapeSearch:
     def plan(self, chain: ChainMotion, q: np.ndarray, dq_prev: np.ndarray, dt: float, obstacles: ObstacleSet,
              incumbent: float = -np.inf) -> EscapePlan | None:
         """Search for the best sequence by :func:`score` from the last command ``dq_prev``
-        (rad/s) for the arm at ``q`` (rad): an escape with the least joint travel, else the one
-        that keeps the arm clear longest, then with the largest margin. None when none scores
+        (rad/s) for the arm at ``q`` (rad): an escape (the widest up to the clearance, then the
+        least joint travel), else the one that keeps the arm clear longest, then with the
+        largest margin. None when none scores
         above ``incumbent`` (the :meth:`check` of the command it would replace). The last plan,
         shifted by the step ``dt`` (s), competes in the first round; the search stops at the
         first round that finds an escape whose margin reaches the clearance."""
