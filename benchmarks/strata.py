@@ -22,9 +22,10 @@ setting's effect over all of it from samples of each stratum.
   candidate's count less the baseline's: -1, 0 or 1 per run) times N_h, summed over the strata,
   with the variance of a stratified sample drawn without replacement,
   sum N_h^2 (1 - n_h/N_h) s_h^2 / n_h, s_h^2 the sample variance of the changes. A stratum
-  sampled whole adds none. The interval is the normal one (1.96 standard errors), which is
-  rough where a stratum's sample holds one or two changes: the note under the table says how
-  many.
+  sampled whole adds none; one whose sample shows no change at all gets the rule of three's
+  3 N_h / n_h as the half-width of its interval (what the sample cannot rule out). The interval
+  is the normal one (1.96 standard errors), which is rough where a stratum's sample holds a few
+  changes: the note under the table names those strata.
 * ``--exclude`` takes scenarios out of the population and the samples both: those of a sample
   that was not drawn at random from its stratum (a control set chosen for something else).
 
@@ -89,9 +90,12 @@ def change(pairs: list[tuple[safety.Run, safety.Run]], field: str, population: i
     after = np.array([getattr(c, field) for _, c in pairs], dtype=float)
     n, delta = len(pairs), after - before
     estimate = population * float(delta.mean()) if n else 0.0
-    # Sampled whole (or one run, whose variance is unknown but which stands for itself alone): no error.
     spread = float(delta.var(ddof=1)) if n > 1 else 0.0
     error = population * math.sqrt(max(1.0 - n / population, 0.0) * spread / n) if n else 0.0
+    if 0 < n < population and not delta.any():
+        # No change seen is not no change: by the rule of three, up to 3/n of the stratum's runs
+        # could change either way (95 %), which the sample variance of zeros does not say.
+        error = 3.0 * population / n / Z95
     return Change(int(before.sum()), int(after.sum()), int(np.sum(delta < 0)), int(np.sum(delta > 0)), estimate, error)
 
 

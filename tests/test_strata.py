@@ -56,6 +56,10 @@ def test_the_estimate_weighs_each_strata_sample_by_its_population():
     whole = strata.total(list(parts.values()), "breaches")
     assert (whole.estimate, whole.error) == (pytest.approx(3.0), pytest.approx(far.error))
     assert parts["10 cm or more"].changes["arrivals"].estimate == pytest.approx(-5.0)  # the breach ended it
+    # No collision changed in the far sample: the rule of three still allows 3 x 10 / 2 either way.
+    unseen = parts["10 cm or more"].changes["collisions"]
+    assert (unseen.estimate, strata.Z95 * unseen.error) == (0.0, pytest.approx(15.0))
+    assert parts["breaches"].changes["collisions"].error == 0.0  # sampled whole: nothing unseen
     text = strata.report(list(parts.values()), "qp_ssm", "detection", "cmd")
     assert "| 10 cm or more | 10 | 2 | 5.0 | breaches | 0 | 0 -> 1 | 0 / 1 | +5 (-4 to +14) |" in text
     assert "| all | 14 | 6 | | breaches | 4 | 4 -> 3 | 2 / 1 | +3 (-6 to +12) |" in text
