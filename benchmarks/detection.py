@@ -34,7 +34,6 @@ re-runs whose closest approach differs from the file's (the checkout then behave
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,7 +74,7 @@ def last_escape_tick(robot, case: safety.Case, states: list, first: int, end: in
     escape (:func:`safety.find_escape`, horizon to the end of the case), by doubling then
     bisection; None when ``first`` itself has none. ``end``: the run's first tick below
     ``d_safe``, or its last."""
-    last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+    last_tick = case.last_tick()
 
     def escapes(tick: int) -> bool:
         return safety.find_escape(robot, case, *states[tick], tick, last_tick, d_safe) is not None
@@ -102,7 +101,7 @@ def analyse(task: tuple[str, int, str, float]) -> Detection:
     frames = case.stream().frames(0.0, case.duration)
     record = safety.Record()
     run = safety.run_case(robot, safety.make_planner(robot, method), case, method, frames=frames, record=record, judge="none")
-    causal = int(math.ceil(safety.seen_at(case, frames) / safety.DT - 1e-9))
+    causal = safety.reaction_tick(safety.seen_at(case, frames))
     d_safe = PlannerConfig().d_safe
     below = np.flatnonzero(np.asarray(record.distance) < d_safe)
     last = last_escape_tick(robot, case, record.state, causal, int(below[0]) if below.size else len(record.state) - 1, d_safe)

@@ -168,13 +168,13 @@ def analyse(task: tuple) -> Verdict:
     planner = safety.worker_planner(name, method, settings)
     run = safety.run_case(robot, planner, case, method, frames=frames, record=record, judge="none")
     detected = safety.detected_at(case, frames, sigmas)
-    # The first tick at or after the detection, as run_case takes the detection rule's state.
-    tick = next((k for k in range(len(record.state)) if k * safety.DT >= detected), None)
+    tick = safety.reaction_tick(detected)  # as run_case takes the detection rule's state
+    tick = tick if tick is not None and tick < len(record.state) else None
     escape = robust = False
     others, agreeing = [], 0
     if tick is not None:
         q, dq = record.state[tick]
-        last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+        last_tick = case.last_tick()
         d_safe = planner.config.d_safe  # the run's own, as run_case's searches
         escape = safety.find_escape(robot, case, q, dq, tick, last_tick, d_safe) is not None
         others, agreeing = alternatives(robot, case, detected, np.random.default_rng([seed, tick, 4241]), most)

@@ -243,6 +243,11 @@ class Case:
             dropout=self.dropout, mean_burst=self.mean_burst, latency=(0.05, 0.1),
         )
 
+    def last_tick(self, dt: float = DT) -> int:
+        """The index of the run's last control tick of ``dt`` s: :func:`run_case` steps ticks
+        0 to this one, the searches' horizon ends there."""
+        return int(math.floor(self.duration / dt + 1e-9))
+
     def joints(self, t: float) -> np.ndarray:
         """(4, 3) true shoulder, elbow, wrist, hand at ``t`` (m), read-only."""
         return self._true_arm(t)[0]
@@ -443,6 +448,20 @@ def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) ->
     rel = points[:, None, :] - a[None]
     s = np.clip(np.einsum("psi,si->ps", rel, ab) / np.maximum(np.einsum("si,si->s", ab, ab), 1e-12), 0.0, 1.0)
     return np.linalg.norm(rel - s[..., None] * ab[None], axis=-1)
+
+
+def reaction_tick(at: float, dt: float = DT) -> int | None:
+    """The first control tick k with k ``dt`` >= ``at`` (s): the tick whose state
+    :func:`run_case` takes for a reaction at ``at`` (its own loop compares the same floats), and
+    what a tool that re-runs the loop must take too. None when ``at`` is inf (never)."""
+    if not math.isfinite(at):
+        return None
+    k = max(int(math.ceil(at / dt)), 0)
+    while k > 0 and (k - 1) * dt >= at:  # at / dt rounded up past an exact tick
+        k -= 1
+    while k * dt < at:
+        k += 1
+    return k
 
 
 def seen_at(case: Case, frames: list | None = None) -> float:
@@ -826,7 +845,7 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
     frames = case.stream().frames(0.0, case.duration) if frames is None else frames
     goal_pose = robot.ee_pose(case.q_goal)
     q, dq_prev = case.q_start.copy(), np.zeros(robot.nv)
-    n = int(math.floor(case.duration / dt + 1e-9)) + 1
+    n = case.last_tick(dt) + 1
     i_frame, work = 0, None
     min_d, ssm_violations, stops, arrival = math.inf, 0, 0, math.nan
     finite, accel_excess, was_stopped, modes = True, 0.0, False, {}
@@ -834,11 +853,12 @@ def run_case(robot, planner: vpf_qp.Planner, case: Case, method: str, *, frames=
     ssm = for_period(SSM, dt)
     react = {"survivable": case.onset, "causal_survivable": seen_at(case, frames),
              "detected": detected_at(case, frames)} if judge != "none" else {}
+    ticks = {rule: reaction_tick(at, dt) for rule, at in react.items()}
     states, q_left = {}, None
     for k in range(n):
         t = k * dt
-        for rule, at in react.items():  # the state the loop is in when it could first react
-            if rule not in states and t >= at:
+        for rule, tick in ticks.items():  # the state the loop is in when it could first react
+            if rule not in states and tick is not None and k >= tick:
                 states[rule] = (q.copy(), dq_prev.copy(), k)
         if q_left is None and t >= case.human_end:  # where the person left the arm
             q_left = q.copy()

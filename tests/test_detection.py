@@ -28,6 +28,19 @@ def reach():
     return robot, case, frames, record
 
 
+def test_the_reaction_tick_is_the_first_tick_at_or_after_the_time():
+    """The loop's own comparison, k dt >= at, on the tick grid, between ticks and past the
+    float rounding of at / dt; never is None."""
+    dt = safety.DT
+    rng = np.random.default_rng(0)
+    times = [*rng.uniform(0.0, 20.0, 200), *(k * dt for k in range(50)), *(k * dt + 1e-12 for k in range(50)), 0.0, -0.1]
+    for at in times:
+        k = safety.reaction_tick(at, dt)
+        assert k * dt >= at and (k == 0 or (k - 1) * dt < at), at
+    assert safety.reaction_tick(7 * dt) == 7 and safety.reaction_tick(7 * dt + 1e-12) == 8
+    assert safety.reaction_tick(math.inf) is None
+
+
 def _displacement(case, frame) -> float:
     standing = case.joints(case.onset)
     return max(np.linalg.norm(frame.joints[name] - standing[row]) for name, row in (("wrist", 2), ("hand", 3)))
@@ -50,11 +63,11 @@ def test_the_last_escape_tick_has_an_escape_and_the_next_one_none(reach):
     (the person gone), which would only keep d_safe after the breach."""
     robot, case, frames, record = reach
     d_safe = PlannerConfig().d_safe
-    causal = int(math.ceil(safety.seen_at(case, frames) / safety.DT - 1e-9))
+    causal = safety.reaction_tick(safety.seen_at(case, frames))
     below = int(np.flatnonzero(np.asarray(record.distance) < d_safe)[0])  # the run's first tick below d_safe
     last = detection.last_escape_tick(robot, case, record.state, causal, below, d_safe)
     assert last is not None and causal <= last < below
-    last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+    last_tick = case.last_tick()
     escape = safety.find_escape(robot, case, *record.state[last], last, last_tick, d_safe)
     assert escape is not None
     assert safety.find_escape(robot, case, *record.state[last + 1], last + 1, last_tick, d_safe) is None
@@ -70,8 +83,8 @@ def test_the_detection_rule_asks_for_an_escape_from_the_state_at_the_detection(r
     run = safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames)
     d_safe = PlannerConfig().d_safe
     assert run.min_distance < d_safe and run.causal_escape  # the rule is asked, not waived
-    tick = int(math.ceil(safety.detected_at(case, frames) / safety.DT - 1e-9))
-    last_tick = int(math.floor(case.duration / safety.DT + 1e-9))
+    tick = safety.reaction_tick(safety.detected_at(case, frames))
+    last_tick = case.last_tick()
     expected = safety.find_escape(robot, case, *record.state[tick], tick, last_tick, d_safe) is not None
     assert run.detected_escape is expected
     unjudged = safety.run_case(robot, safety.make_planner(robot, "qp_ssm"), case, "qp_ssm", frames=frames, judge="none")

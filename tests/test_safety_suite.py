@@ -151,7 +151,7 @@ def test_an_escape_keeps_d_safe_and_the_limits_and_never_meets_a_proof(robot_nam
     escapes = needed = proofs = 0
     for seed in range(seeds):
         case = safety.draw_case(robot, seed, short=True)
-        tick, last = int(np.ceil(safety.seen_at(case) / dt)), int(np.floor(case.duration / dt + 1e-9))
+        tick, last = safety.reaction_tick(safety.seen_at(case), dt), case.last_tick(dt)
         q0, dq0 = case.q_start, np.zeros(robot.nv)
         escape = safety.find_escape(robot, case, q0, dq0, tick, last, d_safe)
         proof = safety.certain_breach(robot, case, q0, dq0, tick, last, d_safe)
@@ -193,7 +193,7 @@ def test_the_proof_starts_from_the_runs_own_state():
     assert run.min_distance >= PlannerConfig().d_safe
     assert run.survivable and run.causal_survivable
     assert run.moved_at_onset > 0.02
-    at_rest = safety.certain_breach(robot, case, case.q_start, np.zeros(robot.nv), int(np.ceil(safety.seen_at(case) / safety.DT)),
+    at_rest = safety.certain_breach(robot, case, case.q_start, np.zeros(robot.nv), safety.reaction_tick(safety.seen_at(case)),
                                     run.steps, PlannerConfig().d_safe)
     assert at_rest is not None
 
