@@ -1,7 +1,7 @@
 """What would a setting change over the whole run? Paired re-runs of stratified samples, weighed up.
 
     python benchmarks/strata.py --population benchmarks/results/full_run_2/seed_* benchmarks/results/full_run_2/bridge_*
-                                --pair BASE_DIR CANDIDATE_DIR [--pair ...] [--exclude ROBOT:SEED,...]
+                                (--pair BASE_DIR CANDIDATE_DIR | --sample DIR) [...] [--exclude ROBOT:SEED,...]
                                 [--method qp_ssm] [--rule detection]
 
 A setting screened on a run's breaches shows only what it saves, and one screened on its near
@@ -26,6 +26,9 @@ setting's effect over all of it from samples of each stratum.
   3 N_h / n_h as the half-width of its interval (what the sample cannot rule out). The interval
   is the normal one (1.96 standard errors), which is rough where a stratum's sample holds a few
   changes: the note under the table names those strata.
+* ``--sample`` pairs a results directory's runs with the population's own runs instead: what
+  the code that re-ran them (its defaults, or a setting) changes against the full run's, an
+  estimate of the whole run at that code without running all of it again.
 * ``--exclude`` takes scenarios out of the population and the samples both: those of a sample
   that was not drawn at random from its stratum (a control set chosen for something else).
 
@@ -191,17 +194,24 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--population", type=Path, nargs="+", required=True,
                         help="results directories of the full run (merged as benchmarks/safety.py --merge does)")
-    parser.add_argument("--pair", type=Path, nargs=2, action="append", required=True, metavar=("BASELINE", "CANDIDATE"),
+    parser.add_argument("--pair", type=Path, nargs=2, action="append", default=[], metavar=("BASELINE", "CANDIDATE"),
                         help="results directories of one sample's baseline and candidate re-runs (repeatable)")
+    parser.add_argument("--sample", type=Path, action="append", default=[], metavar="CANDIDATE",
+                        help="a results directory whose runs are paired with the population's own runs of their "
+                             "scenarios (repeatable): what the code of today changes against the full run's")
     parser.add_argument("--exclude", type=safety.parse_only, default=[], metavar="ROBOT:SEED,...",
                         help="scenarios out of the population and the samples (a sample not drawn at random)")
     parser.add_argument("--method", default="qp_ssm", choices=list(safety.METHODS))
     parser.add_argument("--rule", default="detection", choices=list(arm_closing.RULES))
     args = parser.parse_args(argv)
+    if not args.pair and not args.sample:
+        parser.error("give at least one --pair or --sample")
     population = safety.merge(args.population).runs
     pairs = []
     for base, candidate in args.pair:
         pairs += paired_runs(base, candidate)
+    for candidate in args.sample:
+        pairs += paired.pair(population, safety.merge([candidate]).runs)
     parts = strata(population, pairs, args.method, args.rule, PlannerConfig().d_safe, set(args.exclude))
     print(report(parts, args.method, args.rule, _command(args)))
 
@@ -211,6 +221,7 @@ def _command(args: argparse.Namespace) -> str:
     rather than listed (a full run has some eighty chunks)."""
     words = ["python benchmarks/strata.py --population", f"<{len(args.population)} directories>"]
     words += [f"--pair {base} {candidate}" for base, candidate in args.pair]
+    words += [f"--sample {candidate}" for candidate in args.sample]
     if args.exclude:
         words.append(f"--exclude <{len(args.exclude)} scenarios>")
     return " ".join([*words, f"--method {args.method} --rule {args.rule}"])

@@ -94,3 +94,10 @@ def test_the_command_line_pairs_each_sample_and_reports_the_whole_run(tmp_path, 
     assert "| 10 cm or more | 9 | 2 | 4.5 | breaches | 0 | 0 -> 1 | 0 / 1 |" in out
     assert "Not sampled (no change counted): breaches." in out
     assert "Fewer than 5 changed runs in a measure of 10 cm or more" in out
+    # --sample pairs with the population's own runs: today's code against the full run's.
+    strata.main(["--population", population, "--sample", candidate])
+    out = capsys.readouterr().out
+    assert "--sample " + candidate in out
+    assert "| 10 cm or more | 10 | 2 | 5.0 | breaches | 0 | 0 -> 1 | 0 / 1 |" in out
+    with pytest.raises(SystemExit):
+        strata.main(["--population", population])  # nothing to estimate
