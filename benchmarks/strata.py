@@ -39,6 +39,7 @@ stratum in robot and seed order (session 34's ``band`` and ``far`` lists) is.
 from __future__ import annotations
 
 import argparse
+import collections
 import math
 import sys
 from dataclasses import dataclass
@@ -74,10 +75,10 @@ def stratum(run: safety.Run, d_safe: float) -> str:
 
 @dataclass(frozen=True)
 class Change:
-    """One measure's change over one stratum's sample (or over the whole run, ``runs`` then the
-    sampled runs in all): the baseline's and the candidate's counts in the sample, the runs the
-    candidate lost the event in (``gone``) and gained it in (``new``), and the estimated change
-    over the stratum's population with its standard error."""
+    """One measure's change over one stratum's sample (or, from :func:`total`, over all the
+    samples): the baseline's and the candidate's counts in the sample, the runs the candidate
+    lost the event in (``gone``) and gained it in (``new``), and the estimated change over the
+    stratum's population (the whole run's) with its standard error."""
 
     baseline: int
     candidate: int
@@ -122,13 +123,13 @@ def strata(population: list[safety.Run], pairs: list[tuple[safety.Run, safety.Ru
     held = {(r.robot, r.seed): r for r in population if r.method == method and arm_closing.RULES[rule](r)
             and (r.robot, r.seed) not in exclude}
     chosen = [(b, c) for b, c in pairs if b.method == method and (b.robot, b.seed) not in exclude]
-    keys = [(b.robot, b.seed) for b, _ in chosen]
-    twice = sorted({k for k in keys if keys.count(k) > 1})
+    keys = collections.Counter((b.robot, b.seed) for b, _ in chosen)
+    twice = sorted(k for k, n in keys.items() if n > 1)
     if twice:
-        raise SystemExit(f"--pair: {len(twice)} scenarios are in more than one sample, e.g. {twice[:3]}")
+        raise SystemExit(f"samples: {len(twice)} scenarios are in more than one sample, e.g. {twice[:3]}")
     outside = [k for k in keys if k not in held]
     if outside:
-        raise SystemExit(f"--pair: {len(outside)} sampled scenarios are not among the population's {method} runs that "
+        raise SystemExit(f"samples: {len(outside)} sampled scenarios are not among the population's {method} runs that "
                          f"the {rule} rule holds, e.g. {outside[:3]}")
     result = []
     for name in STRATA:
