@@ -131,10 +131,11 @@ def strata(population: list[safety.Run], pairs: list[tuple[safety.Run, safety.Ru
     if outside:
         raise SystemExit(f"samples: {len(outside)} sampled scenarios are not among the population's {method} runs that "
                          f"the {rule} rule holds, e.g. {outside[:3]}")
+    of = {key: stratum(run, d_safe) for key, run in held.items()}  # once per run, not once per stratum
     result = []
     for name in STRATA:
-        members = [r for r in held.values() if stratum(r, d_safe) == name]
-        sample = [(b, c) for b, c in chosen if stratum(held[(b.robot, b.seed)], d_safe) == name]
+        members = [r for key, r in held.items() if of[key] == name]
+        sample = [(b, c) for b, c in chosen if of[(b.robot, b.seed)] == name]
         result.append(Stratum(name, len(members), {label: sum(getattr(r, f) for r in members) for label, f in MEASURES},
                               sample, {label: change(sample, f, len(members)) for label, f in MEASURES}))
     return result
@@ -185,12 +186,6 @@ def report(parts: list[Stratum], method: str, rule: str, command: str) -> str:
     return "\n".join(lines)
 
 
-def paired_runs(baseline: Path, candidate: Path) -> list[tuple[safety.Run, safety.Run]]:
-    """The (baseline, candidate) runs of one sample's two results directories: the candidate's
-    every run, each with the baseline's run of its scenario (SystemExit when there is none)."""
-    return paired.pair(safety.merge([baseline]).runs, safety.merge([candidate]).runs)
-
-
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--population", type=Path, nargs="+", required=True,
@@ -208,9 +203,9 @@ def main(argv: list[str] | None = None) -> None:
     if not args.pair and not args.sample:
         parser.error("give at least one --pair or --sample")
     population = safety.merge(args.population).runs
-    pairs = []
+    pairs = []  # each candidate run with its baseline's run of the scenario (paired.pair: SystemExit if none)
     for base, candidate in args.pair:
-        pairs += paired_runs(base, candidate)
+        pairs += paired.pair(safety.merge([base]).runs, safety.merge([candidate]).runs)
     for candidate in args.sample:
         pairs += paired.pair(population, safety.merge([candidate]).runs)
     parts = strata(population, pairs, args.method, args.rule, PlannerConfig().d_safe, set(args.exclude))
