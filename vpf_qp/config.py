@@ -175,8 +175,9 @@ class PlannerConfig:
       arrivals. Off by default because on 3,000 scenarios run with and without it at one
       commit neither breaches (99 against 95) nor arrivals (45 runs arrive only with it, 38
       only without) moved beyond their noise, while the runs took 23 % longer
-      (docs/safety_results.md). With ``escape_clearance`` (since), an estimate weighed over
-      the run's strata still cannot tell its net effect from zero.
+      (docs/safety_results.md). With ``escape_clearance`` (since), weighed over the run's
+      strata, its saving in breaches still cannot be told from zero, while it costs about
+      1.8 % of the arrivals.
     * ``escape_commit`` -- s: with the escape look-ahead on, how long the arm keeps to the last
       escape found when a later step's search finds none. A tracked hand speeds up over a reach
       (the filter lags it), so the prediction turns worse mid-retreat, and dropping the retreat

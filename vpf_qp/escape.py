@@ -9,7 +9,7 @@ per-step rule finds that: it needs a horizon.
 This module gives one. It is off by default: ``PlannerConfig(escape_horizon=ESCAPE_HORIZON)``
 turns it on. On the safety suite it saves breaches where they happen and makes a few where the
 arm had kept clear; over the whole run the two cannot be told apart, with the least-travel
-escape or the widest up to ``escape_clearance`` (docs/safety_results.md).
+escape or the widest up to ``escape_clearance``, and it costs arrivals (docs/safety_results.md).
 
 Each step, the planner's QP answer is *checked*: held for a step and then braked to rest as
 hard as the limits allow, does the arm keep ``d_safe`` from every obstacle moving at its
@@ -331,10 +331,10 @@ class EscapeSearch:
         """Search for the best sequence by :func:`score` from the last command ``dq_prev``
         (rad/s) for the arm at ``q`` (rad): an escape (the widest up to the clearance, then the
         least joint travel), else the one that keeps the arm clear longest, then with the
-        largest margin. None when none scores
-        above ``incumbent`` (the :meth:`check` of the command it would replace). The last plan,
-        shifted by the step ``dt`` (s), competes in the first round; the search stops at the
-        first round that finds an escape whose margin reaches the clearance."""
+        largest margin. None when none scores above ``incumbent`` (the :meth:`check` of the
+        command it would replace). The last plan, shifted by the step ``dt`` (s), competes in
+        the first round; the search stops at the first round that finds an escape whose margin
+        reaches the clearance."""
         rng, nv, samples, horizon = self._rng, self.robot.nv, self.samples, self.ticks * self.period
         dq_max = self.dq_max
         full = rng.choice((-1.0, 0.0, 1.0), (samples, nv), p=(0.4, 0.2, 0.4)) * dq_max
